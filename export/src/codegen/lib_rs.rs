@@ -1,0 +1,337 @@
+//! `src/lib.rs`: the readable part of a generated controller, built with `quote!` and printed by `prettyplease`.
+
+use proc_macro2::{Literal, TokenStream};
+use quote::{format_ident, quote};
+
+use crate::error::{ExportError, Result};
+use crate::model::{ActionHead, Model, Shape};
+use crate::network::Layer;
+use crate::report::ExportReport;
+use gpo_runtime::activation::Activation;
+
+fn usize_lit(n: usize) -> Literal {
+    Literal::usize_unsuffixed(n)
+}
+
+/// An `f32` literal from `{:?}` (round-trips exactly; validation already
+/// rejected NaN and ∞, which proc-macro2 cannot print).
+fn f32_lit(v: f32) -> Result<TokenStream> {
+    let text = format!("{v:?}f32");
+    text.parse::<TokenStream>().map_err(|e| ExportError::Json {
+        path: "<codegen>".into(),
+        field: "literal".into(),
+        message: format!("{text}: {e}"),
+    })
+}
+
+fn activation_tokens(f: Activation) -> Result<TokenStream> {
+    Ok(match f {
+        Activation::Relu => quote!(Activation::Relu),
+        Activation::LeakyRelu(a) => {
+            let a = f32_lit(a)?;
+            quote!(Activation::LeakyRelu(#a))
+        }
+        Activation::Tanh => quote!(Activation::Tanh),
+        Activation::Sigmoid => quote!(Activation::Sigmoid),
+        Activation::Silu => quote!(Activation::Silu),
+        Activation::Elu(a) => {
+            let a = f32_lit(a)?;
+            quote!(Activation::Elu(#a))
+        }
+        Activation::Identity => quote!(Activation::Identity),
+    })
+}
+
+/// Where the current activation vector lives while `act` runs.
+enum Value {
+    /// The caller's observation (`obs`, a reference).
+    Obs,
+    /// A local array `x{i}`.
+    Local(proc_macro2::Ident),
+    /// A recurrent state field `self.h{i}`.
+    State(proc_macro2::Ident),
+}
+
+impl Value {
+    fn by_ref(&self) -> TokenStream {
+        match self {
+            Value::Obs => quote!(obs),
+            Value::Local(x) => quote!(&#x),
+            Value::State(h) => quote!(&self.#h),
+        }
+    }
+}
+
+pub(super) fn generate(
+    model: &Model,
+    shape: &Shape,
+    report: &ExportReport,
+    name: &str,
+    sha: &str,
+) -> Result<String> {
+    let mut body = Vec::<TokenStream>::new();
+    let mut fields = Vec::<TokenStream>::new();
+    let mut inits = Vec::<TokenStream>::new();
+    let mut resets = Vec::<TokenStream>::new();
+    let (mut uses_dense, mut uses_norm, mut uses_gru, mut uses_act) = (false, false, false, false);
+    let mut cur = Value::Obs;
+    for (i, layer) in model.layers.iter().enumerate() {
+        let out = usize_lit(shape.layer_outputs[i]);
+        let w = format_ident!("L{}", i);
+        match layer {
+            Layer::Dense { .. } | Layer::Normalize { .. } => {
+                let x = format_ident!("x{}", i);
+                let input = cur.by_ref();
+                let kernel = if matches!(layer, Layer::Dense { .. }) {
+                    uses_dense = true;
+                    quote!(dense)
+                } else {
+                    uses_norm = true;
+                    quote!(normalize)
+                };
+                body.push(quote! {
+                    let mut #x = [0.0f32; #out];
+                    #kernel(&weights::#w, #input, &mut #x);
+                });
+                cur = Value::Local(x);
+            }
+            Layer::Gru { .. } => {
+                uses_gru = true;
+                let h = format_ident!("h{}", i);
+                let input = cur.by_ref();
+                let doc = format!(
+                    " Hidden state of layer {i} (GRU, {} units); stays in [−1, 1].",
+                    shape.layer_outputs[i]
+                );
+                fields.push(quote!(#[doc = #doc] #h: [f32; #out]));
+                inits.push(quote!(#h: [0.0; #out]));
+                resets.push(quote!(self.#h = [0.0; #out];));
+                body.push(quote!(gru_step(&weights::#w, #input, &mut self.#h);));
+                cur = Value::State(h);
+            }
+            Layer::Identity => {}
+            other => {
+                uses_act = true;
+                let f = activation_tokens(other.activation().unwrap_or(Activation::Identity))?;
+                let x = match &cur {
+                    Value::Local(x) => x.clone(),
+                    Value::Obs => {
+                        let x = format_ident!("x{}", i);
+                        body.push(quote!(let mut #x = *obs;));
+                        x
+                    }
+                    Value::State(h) => {
+                        let x = format_ident!("x{}", i);
+                        body.push(quote!(let mut #x = self.#h;));
+                        x
+                    }
+                };
+                body.push(quote!(activate(&mut #x, #f);));
+                cur = Value::Local(x);
+            }
+        }
+    }
+    let input = cur.by_ref();
+    let (head_use, action_ty, head_call, action_doc) = match &model.head {
+        ActionHead::TanhGaussianMean { .. } => (
+            quote!(use gpo_runtime::head::tanh_gaussian_mean;),
+            quote!([f32; ACTION_DIM]),
+            quote!(tanh_gaussian_mean(#input, &weights::ACTION_LOW, &weights::ACTION_HIGH)),
+            " Action: `low + (high − low)·(tanh(loc) + 1)/2` per dimension, always inside the limits.",
+        ),
+        ActionHead::GaussianMean { .. } => (
+            quote!(use gpo_runtime::head::gaussian_mean;),
+            quote!([f32; ACTION_DIM]),
+            quote!(gaussian_mean(#input, &weights::ACTION_LOW, &weights::ACTION_HIGH)),
+            " Action: the Gaussian mean clipped to `[low, high]` per dimension.",
+        ),
+        ActionHead::CategoricalArgmax { .. } => (
+            quote!(use gpo_runtime::head::categorical_argmax;),
+            quote!(usize),
+            quote!(categorical_argmax(#input)),
+            " Action: the index of the largest logit (lowest index on ties), in `0..ACTION_COUNT`.",
+        ),
+    };
+    let mut uses = vec![];
+    if uses_act {
+        uses.push(quote!(
+            use gpo_runtime::activation::{activate, Activation};
+        ));
+    }
+    if uses_dense {
+        uses.push(quote!(
+            use gpo_runtime::dense::dense;
+        ));
+    }
+    if uses_gru {
+        uses.push(quote!(
+            use gpo_runtime::gru::gru_step;
+        ));
+    }
+    uses.push(head_use);
+    if uses_norm {
+        uses.push(quote!(
+            use gpo_runtime::normalize::normalize;
+        ));
+    }
+    uses.push(quote!(
+        use gpo_runtime::Policy;
+    ));
+
+    let obs_dim = usize_lit(model.obs_dim);
+    let dims = match &model.head {
+        ActionHead::CategoricalArgmax { actions } => {
+            let n = usize_lit(*actions);
+            quote! {
+                /// Number of discrete actions.
+                pub const ACTION_COUNT: usize = #n;
+            }
+        }
+        head => {
+            let a = usize_lit(head.input_dim());
+            quote! {
+                /// Action length, in actuator units.
+                pub const ACTION_DIM: usize = #a;
+            }
+        }
+    };
+    let (wb, ram, macs) = (
+        usize_lit(report.weight_bytes),
+        usize_lit(report.ram_bytes),
+        usize_lit(report.macs),
+    );
+    let p = &model.provenance;
+    let crate_doc = [
+        format!(
+            " Frozen GPO learner `{name}`: task `{}`, algorithm `{}`, seed {}, {} env steps.",
+            p.task, p.algo, p.seed, p.env_steps
+        ),
+        String::new(),
+        format!(
+            " Generated from `model.json` (sha256:{sha}), frozen from checkpoint sha256:{}.",
+            p.checkpoint_sha256
+        ),
+        " Observations are raw task units in the task's order; normalisation is".to_owned(),
+        " folded into the weights. Arithmetic is `gpo-runtime`'s, so this crate".to_owned(),
+        " computes the same bits as `gpo-export`'s interpreter on every IEEE-754 target."
+            .to_owned(),
+    ];
+    let reset_doc = if resets.is_empty() {
+        " Feed-forward: nothing to reset."
+    } else {
+        " Zeroes the recurrent state; call at every episode start."
+    };
+    let controller = if fields.is_empty() {
+        quote! {
+            /// The frozen learner. `Controller::new()` is `const`, so it can live in a `static`.
+            #[derive(Debug, Clone, Default)]
+            pub struct Controller {}
+
+            impl Controller {
+                /// A controller ready for its first step.
+                pub const fn new() -> Self {
+                    Self {}
+                }
+            }
+        }
+    } else {
+        quote! {
+            /// The frozen learner, with its recurrent state. `Controller::new()` is
+            /// `const`, so it can live in a `static`.
+            #[derive(Debug, Clone)]
+            pub struct Controller {
+                #(#fields,)*
+            }
+
+            impl Controller {
+                /// A controller with zeroed recurrent state.
+                pub const fn new() -> Self {
+                    Self { #(#inits,)* }
+                }
+            }
+
+            impl Default for Controller {
+                fn default() -> Self {
+                    Self::new()
+                }
+            }
+        }
+    };
+    let file = quote! {
+        #(#![doc = #crate_doc])*
+        #![no_std]
+        #![forbid(unsafe_code)]
+
+        #(#uses)*
+
+        #[rustfmt::skip]
+        mod weights;
+
+        /// Observation length.
+        pub const OBS_DIM: usize = #obs_dim;
+        #dims
+        /// sha256 of the `model.json` this crate was generated from.
+        pub const MODEL_SHA256: &str = #sha;
+        /// Bytes of parameters (flash).
+        pub const WEIGHT_BYTES: usize = #wb;
+        /// Bytes of RAM: activation buffers plus recurrent state.
+        pub const RAM_BYTES: usize = #ram;
+        /// Multiply-accumulates per inference.
+        pub const MACS: usize = #macs;
+
+        #controller
+
+        impl Policy<OBS_DIM> for Controller {
+            #[doc = #action_doc]
+            type Action = #action_ty;
+
+            #[doc = #reset_doc]
+            fn reset(&mut self) {
+                #(#resets)*
+            }
+
+            fn act(&mut self, obs: &[f32; OBS_DIM]) -> Self::Action {
+                #(#body)*
+                #head_call
+            }
+        }
+    };
+    let parsed: syn::File = syn::parse2(file).map_err(|e| ExportError::Json {
+        path: "<codegen>".into(),
+        field: "lib.rs".into(),
+        message: e.to_string(),
+    })?;
+    Ok(space_items(&prettyplease::unparse(&parsed)))
+}
+
+/// prettyplease separates nothing with blank lines; put one before every
+/// item (and every method) that does not follow its own doc or attribute
+/// lines, and after the inner attributes. rustfmt keeps single blank lines.
+fn space_items(code: &str) -> String {
+    let mut out = String::with_capacity(code.len() + 512);
+    let mut prev = "";
+    for line in code.lines() {
+        let trimmed = line.trim_start();
+        let indent = line.len() - trimmed.len();
+        let starts_item = (indent == 0 || indent == 4)
+            && !trimmed.starts_with('}')
+            && !trimmed.starts_with("//!")
+            && !trimmed.starts_with("#![");
+        let prev_trimmed = prev.trim_start();
+        let prev_is_lead = prev_trimmed.starts_with("///") || prev_trimmed.starts_with("#[");
+        let prev_opens = prev.ends_with('{');
+        let prev_is_use = prev_trimmed.starts_with("use ") && trimmed.starts_with("use ");
+        let field = indent == 4
+            && !prev_trimmed.starts_with('}')
+            && !prev.is_empty()
+            && !prev_trimmed.starts_with("#![");
+        if starts_item && !prev.is_empty() && !prev_is_lead && !prev_opens && !prev_is_use && !field
+        {
+            out.push('\n');
+        }
+        out.push_str(line);
+        out.push('\n');
+        prev = line;
+    }
+    out
+}

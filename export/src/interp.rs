@@ -1,0 +1,231 @@
+//! The interpreter: runs a [`Model`] of run-time shape through the `gpo-runtime` kernels.
+//!
+//! It calls the same scalar functions as the generated code (`dense_row`,
+//! `gru_unit`, the activations and heads) in the same order, so its actions
+//! are bit-identical to the generated controller's. It allocates its buffers
+//! once, in [`Interpreter::new`].
+
+use gpo_runtime::activation::{activate_slice, Activation};
+use gpo_runtime::dense::dense_slice;
+use gpo_runtime::gru::{gru_step_slice, GateSlices};
+use gpo_runtime::head::{argmax_slice, gaussian_mean_value, tanh_gaussian_mean_value};
+use gpo_runtime::normalize::normalize_slice;
+
+use crate::error::ModelError;
+use crate::model::{ActionHead, Model};
+use crate::network::Layer;
+
+/// A deployed action.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Actuator values, each inside its limits.
+    Continuous(Vec<f32>),
+    /// A discrete action index.
+    Discrete(usize),
+}
+
+impl Action {
+    /// The action as numbers (`[index as f32]` for a discrete action), the
+    /// form logs store.
+    pub fn to_vec(&self) -> Vec<f32> {
+        match self {
+            Action::Continuous(v) => v.clone(),
+            Action::Discrete(i) => vec![*i as f32],
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Step {
+    Dense {
+        w: Vec<f32>,
+        b: Vec<f32>,
+    },
+    Activation(Activation),
+    Normalize {
+        mean: Vec<f32>,
+        inv_std: Vec<f32>,
+        clip: f32,
+    },
+    Gru {
+        state: usize,
+        w_ih: Vec<f32>,
+        w_hh: Vec<f32>,
+        b_ih: Vec<f32>,
+        b_hh: Vec<f32>,
+    },
+}
+
+/// Runs one model, step by step, keeping recurrent state between calls.
+#[derive(Debug, Clone)]
+pub struct Interpreter {
+    obs_dim: usize,
+    steps: Vec<Step>,
+    head: ActionHead,
+    states: Vec<Vec<f32>>,
+    cur: Vec<f32>,
+    next: Vec<f32>,
+}
+
+impl Interpreter {
+    /// Validates `model` and prepares buffers.
+    pub fn new(model: &Model) -> Result<Self, ModelError> {
+        let shape = model.validate()?;
+        let mut states = Vec::new();
+        let steps = model
+            .layers
+            .iter()
+            .map(|layer| match layer {
+                Layer::Dense { weight, bias } => Step::Dense {
+                    w: weight.concat(),
+                    b: bias.clone(),
+                },
+                Layer::Normalize {
+                    mean,
+                    inv_std,
+                    clip,
+                } => Step::Normalize {
+                    mean: mean.clone(),
+                    inv_std: inv_std.clone(),
+                    clip: clip.unwrap_or(f32::INFINITY),
+                },
+                Layer::Gru {
+                    weight_ih,
+                    weight_hh,
+                    bias_ih,
+                    bias_hh,
+                } => {
+                    states.push(vec![0.0; weight_hh.first().map_or(0, Vec::len)]);
+                    Step::Gru {
+                        state: states.len() - 1,
+                        w_ih: weight_ih.concat(),
+                        w_hh: weight_hh.concat(),
+                        b_ih: bias_ih.clone(),
+                        b_hh: bias_hh.clone(),
+                    }
+                }
+                other => Step::Activation(other.activation().unwrap_or(Activation::Identity)),
+            })
+            .collect();
+        let widest = shape
+            .layer_outputs
+            .iter()
+            .copied()
+            .chain([model.obs_dim])
+            .max()
+            .unwrap_or(0);
+        Ok(Interpreter {
+            obs_dim: model.obs_dim,
+            steps,
+            head: model.head.clone(),
+            states,
+            cur: Vec::with_capacity(widest),
+            next: Vec::with_capacity(widest),
+        })
+    }
+
+    /// Observation length.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// The model's head.
+    pub fn head(&self) -> &ActionHead {
+        &self.head
+    }
+
+    /// Clears recurrent state (call at every episode start).
+    pub fn reset(&mut self) {
+        for s in &mut self.states {
+            s.fill(0.0);
+        }
+    }
+
+    /// Recurrent state, one vector per GRU layer.
+    pub fn state(&self) -> &[Vec<f32>] {
+        &self.states
+    }
+
+    /// Runs the layers and returns the head's input (pre-squash values or
+    /// logits). Advances recurrent state.
+    pub fn head_input(&mut self, obs: &[f32]) -> Result<&[f32], ModelError> {
+        if obs.len() != self.obs_dim {
+            return Err(ModelError::DimMismatch {
+                field: "obs".into(),
+                expected: self.obs_dim,
+                got: obs.len(),
+            });
+        }
+        self.cur.clear();
+        self.cur.extend_from_slice(obs);
+        for step in &self.steps {
+            match step {
+                Step::Activation(f) => activate_slice(&mut self.cur, *f),
+                Step::Dense { w, b } => {
+                    self.next.clear();
+                    self.next.resize(b.len(), 0.0);
+                    dense_slice(w, b, &self.cur, &mut self.next);
+                    std::mem::swap(&mut self.cur, &mut self.next);
+                }
+                Step::Normalize {
+                    mean,
+                    inv_std,
+                    clip,
+                } => {
+                    self.next.clear();
+                    self.next.resize(self.cur.len(), 0.0);
+                    normalize_slice(mean, inv_std, *clip, &self.cur, &mut self.next);
+                    std::mem::swap(&mut self.cur, &mut self.next);
+                }
+                Step::Gru {
+                    state,
+                    w_ih,
+                    w_hh,
+                    b_ih,
+                    b_hh,
+                } => {
+                    let h = &mut self.states[*state];
+                    let (hd, id) = (h.len(), self.cur.len());
+                    let gate = |g: usize| GateSlices {
+                        w_i: &w_ih[g * hd * id..(g + 1) * hd * id],
+                        b_i: &b_ih[g * hd..(g + 1) * hd],
+                        w_h: &w_hh[g * hd * hd..(g + 1) * hd * hd],
+                        b_h: &b_hh[g * hd..(g + 1) * hd],
+                    };
+                    self.next.clear();
+                    self.next.resize(hd, 0.0);
+                    gru_step_slice(gate(0), gate(1), gate(2), &self.cur, h, &mut self.next);
+                    h.copy_from_slice(&self.next);
+                    std::mem::swap(&mut self.cur, &mut self.next);
+                }
+            }
+        }
+        Ok(&self.cur)
+    }
+
+    /// One control step: layers, then the head. Advances recurrent state.
+    pub fn act(&mut self, obs: &[f32]) -> Result<Action, ModelError> {
+        let head = self.head.clone();
+        let y = self.head_input(obs)?;
+        Ok(apply_head(&head, y))
+    }
+}
+
+/// The deployed action for head input `y` (the runtime's head functions).
+pub fn apply_head(head: &ActionHead, y: &[f32]) -> Action {
+    match head {
+        ActionHead::TanhGaussianMean { low, high } => Action::Continuous(
+            y.iter()
+                .zip(low.iter().zip(high))
+                .map(|(x, (l, h))| tanh_gaussian_mean_value(*x, *l, *h))
+                .collect(),
+        ),
+        ActionHead::GaussianMean { low, high } => Action::Continuous(
+            y.iter()
+                .zip(low.iter().zip(high))
+                .map(|(x, (l, h))| gaussian_mean_value(*x, *l, *h))
+                .collect(),
+        ),
+        ActionHead::CategoricalArgmax { .. } => Action::Discrete(argmax_slice(y)),
+    }
+}

@@ -1,0 +1,219 @@
+//! `model.json`: the frozen learner that codegen, the interpreter and `gpo-verify` consume.
+//!
+//! A model maps a raw observation (`obs_dim` values in task units and order)
+//! through `layers` to the head's input, and the head to the deployed action.
+//! It holds the learner only: no guider, no critic, no privileged inputs.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::document;
+use crate::error::{ExportError, ModelError, Result};
+use crate::network::{check_finite, check_layers, check_len, Layer};
+
+/// `format` of a model document.
+pub const MODEL_FORMAT: &str = "gpo-model";
+/// The model version this build reads and writes.
+pub const MODEL_VERSION: u64 = 1;
+
+/// How the last layer becomes an action (see `gpo_runtime::head`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ActionHead {
+    /// `low + (high − low)·(tanh(loc) + 1)/2` per dimension; input is `loc`, `[A]`.
+    TanhGaussianMean {
+        /// Lower actuator limits, `[A]`.
+        low: Vec<f32>,
+        /// Upper actuator limits, `[A]`.
+        high: Vec<f32>,
+    },
+    /// The Gaussian mean clipped to `[low, high]`; input is the mean, `[A]`.
+    GaussianMean {
+        /// Lower actuator limits, `[A]`.
+        low: Vec<f32>,
+        /// Upper actuator limits, `[A]`.
+        high: Vec<f32>,
+    },
+    /// Index of the largest of `actions` logits, lowest on ties.
+    CategoricalArgmax {
+        /// Number of discrete actions.
+        actions: usize,
+    },
+}
+
+impl ActionHead {
+    /// Width of the head's input (the network's output).
+    pub fn input_dim(&self) -> usize {
+        match self {
+            ActionHead::TanhGaussianMean { low, .. } | ActionHead::GaussianMean { low, .. } => {
+                low.len()
+            }
+            ActionHead::CategoricalArgmax { actions } => *actions,
+        }
+    }
+
+    /// Continuous limits, if any.
+    pub fn limits(&self) -> Option<(&[f32], &[f32])> {
+        match self {
+            ActionHead::TanhGaussianMean { low, high } | ActionHead::GaussianMean { low, high } => {
+                Some((low, high))
+            }
+            ActionHead::CategoricalArgmax { .. } => None,
+        }
+    }
+
+    fn check(&self, field: &str) -> Result<(), ModelError> {
+        match self.limits() {
+            Some((low, high)) => {
+                if low.is_empty() {
+                    return Err(ModelError::DimMismatch {
+                        field: format!("{field}.low"),
+                        expected: 1,
+                        got: 0,
+                    });
+                }
+                check_len(&format!("{field}.high"), high.len(), low.len())?;
+                check_finite(&format!("{field}.low"), low)?;
+                check_finite(&format!("{field}.high"), high)?;
+                if let Some(i) = low.iter().zip(high).position(|(l, h)| l > h) {
+                    return Err(ModelError::InvalidValue {
+                        field: format!("{field}.low[{i}]"),
+                        value: format!("{:?}", low[i]),
+                        reason: format!("greater than high[{i}] = {:?}", high[i]),
+                    });
+                }
+                Ok(())
+            }
+            None if self.input_dim() == 0 => Err(ModelError::DimMismatch {
+                field: format!("{field}.actions"),
+                expected: 1,
+                got: 0,
+            }),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Where a model came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    /// sha256 of the checkpoint file that was frozen (lowercase hex).
+    pub checkpoint_sha256: String,
+    /// Task name, e.g. `cartpole-hard`.
+    pub task: String,
+    /// Algorithm name, e.g. `gpo-clip`.
+    pub algo: String,
+    /// Training seed.
+    pub seed: u64,
+    /// Environment steps the policy was trained for.
+    pub env_steps: u64,
+}
+
+/// A frozen learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Model {
+    /// Always [`MODEL_FORMAT`].
+    pub format: String,
+    /// Always [`MODEL_VERSION`].
+    pub version: u64,
+    /// Where it came from.
+    pub provenance: Provenance,
+    /// Observation length, in the task's raw units and order.
+    pub obs_dim: usize,
+    /// Layers from the raw observation to the head input.
+    pub layers: Vec<Layer>,
+    /// The action head.
+    pub head: ActionHead,
+}
+
+/// Shape facts of a validated model.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Shape {
+    /// Input width of each layer, `[layers.len()]`.
+    pub layer_inputs: Vec<usize>,
+    /// Output width of each layer, `[layers.len()]`.
+    pub layer_outputs: Vec<usize>,
+    /// Width of the action (or 1 for a categorical head's index).
+    pub action_dim: usize,
+}
+
+impl Model {
+    /// Builds a model with the current format and version.
+    pub fn new(
+        provenance: Provenance,
+        obs_dim: usize,
+        layers: Vec<Layer>,
+        head: ActionHead,
+    ) -> Self {
+        Model {
+            format: MODEL_FORMAT.into(),
+            version: MODEL_VERSION,
+            provenance,
+            obs_dim,
+            layers,
+            head,
+        }
+    }
+
+    /// Checks every shape, every value's finiteness and the head; returns the
+    /// shape facts that the interpreter and codegen use.
+    pub fn validate(&self) -> Result<Shape, ModelError> {
+        let out = check_layers("layers", &self.layers, self.obs_dim)?;
+        self.head.check("head")?;
+        check_len(
+            "layers (output of the last layer)",
+            out,
+            self.head.input_dim(),
+        )?;
+        let mut layer_inputs = Vec::with_capacity(self.layers.len());
+        let mut layer_outputs = Vec::with_capacity(self.layers.len());
+        let mut dim = self.obs_dim;
+        for (i, layer) in self.layers.iter().enumerate() {
+            layer_inputs.push(dim);
+            dim = layer.check(&format!("layers[{i}]"), dim)?;
+            layer_outputs.push(dim);
+        }
+        let action_dim = match self.head {
+            ActionHead::CategoricalArgmax { .. } => 1,
+            _ => self.head.input_dim(),
+        };
+        Ok(Shape {
+            layer_inputs,
+            layer_outputs,
+            action_dim,
+        })
+    }
+
+    /// The canonical bytes of this model (what [`Model::save`] writes and
+    /// what its sha256 is taken of).
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        document::encode(self).map_err(|e| ExportError::Json {
+            path: "<model>".into(),
+            field: ".".into(),
+            message: e.to_string(),
+        })
+    }
+
+    /// sha256 of [`Model::to_bytes`].
+    pub fn sha256(&self) -> Result<String> {
+        Ok(document::sha256_hex(&self.to_bytes()?))
+    }
+
+    /// Reads and validates `model.json`.
+    pub fn load(path: &Path) -> Result<Model> {
+        let (model, _): (Model, _) = document::read(path, MODEL_FORMAT, MODEL_VERSION)?;
+        model
+            .validate()
+            .map_err(|e| ExportError::invalid(path, e))?;
+        Ok(model)
+    }
+
+    /// Validates and writes `model.json` atomically.
+    pub fn save(&self, path: &Path, overwrite: bool) -> Result<()> {
+        self.validate().map_err(|e| ExportError::invalid(path, e))?;
+        crate::output::write_file(path, &self.to_bytes()?, overwrite)
+    }
+}

@@ -1,0 +1,42 @@
+//! `gpo-runtime`: the `no_std`, allocation-free inference kernels that every GPO controller runs.
+//!
+//! This crate is the *specification* of inference arithmetic. The generated
+//! controllers call its const-generic kernels on fixed-size arrays; the host
+//! interpreter in `gpo-export` calls the slice forms of the same scalar
+//! functions; `gpo-verify`'s relaxations bound these functions. All of them
+//! therefore agree bit for bit on every IEEE-754 target.
+//!
+//! Conventions, fixed here once:
+//! - Dense: `y[o] = b[o] + Σ_i w[o][i]·x[i]`, accumulated starting from
+//!   `b[o]`, then `i = 0, 1, …` in order, one rounding per `+` and per `×`
+//!   (Rust never fuses them into an FMA).
+//! - Transcendentals come from [`libm`] (`tanhf`, `expf`, `expm1f`), which
+//!   gave identical bits on x86_64 and the Cortex-M4F.
+//! - GRU: PyTorch's convention (ONNX `linear_before_reset = 1`), gates r, z, n.
+//! - NaN: kernels propagate NaN (no kernel panics, ever); the action heads are
+//!   the firewall: they always return an action inside the limits, see
+//!   [`head`].
+//!
+//! ```
+//! use gpo_runtime::{dense::{dense, Dense}, activation::{activate, Activation}};
+//! static LAYER: Dense<2, 1> = Dense { w: [[0.5, -1.0]], b: [0.25] };
+//! let mut y = [0.0; 1];
+//! dense(&LAYER, &[2.0, 1.0], &mut y);
+//! activate(&mut y, Activation::Relu);
+//! assert_eq!(y, [0.25]); // 0.25 + 0.5·2 − 1·1
+//! ```
+#![no_std]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+#[cfg(test)]
+extern crate std;
+
+pub mod activation;
+pub mod dense;
+pub mod gru;
+pub mod head;
+pub mod normalize;
+pub mod policy;
+
+pub use policy::Policy;

@@ -1,0 +1,3 @@
+//! One module per `gpo` subcommand.
+
+pub mod export;

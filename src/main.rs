@@ -1,0 +1,38 @@
+//! `gpo`: the command line of the GPO toolkit (glue only; the work is in the library crates).
+//!
+//! Exit codes: 0 success, 1 a check failed, 2 bad input (the message names
+//! the file and the field).
+
+mod commands;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Train, export, replay and certify learned controllers for microcontrollers.
+#[derive(Debug, Parser)]
+#[command(name = "gpo", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Freeze a checkpoint's learner and generate a `no_std` controller crate.
+    Export(commands::export::ExportArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Export(args) => commands::export::run(&args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

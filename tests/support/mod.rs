@@ -1,0 +1,204 @@
+//! Shared test support: the fixture generator and paths into `fixtures/`.
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+
+use gpo_export::checkpoint::{
+    ActionSpace, Actor, CheckpointView, HeadParams, InputLayout, Normalizer, PolicySection,
+    TaskInfo,
+};
+use gpo_export::network::{Layer, Network};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `fixtures/…`.
+pub fn fixture(rel: &str) -> PathBuf {
+    root().join("fixtures").join(rel)
+}
+
+/// Whether goldens should be rewritten instead of compared.
+pub fn update_golden() -> bool {
+    std::env::var_os("UPDATE_GOLDEN").is_some_and(|v| v == "1")
+}
+
+fn dense(rng: &mut ChaCha8Rng, din: usize, dout: usize) -> Layer {
+    // U(−√(3/din), √(3/din)): unit-variance pre-activations for unit inputs.
+    let a = (3.0 / din as f32).sqrt();
+    Layer::Dense {
+        weight: (0..dout)
+            .map(|_| (0..din).map(|_| rng.gen_range(-a..a)).collect())
+            .collect(),
+        bias: (0..dout).map(|_| rng.gen_range(-0.1..0.1)).collect(),
+    }
+}
+
+fn gru(rng: &mut ChaCha8Rng, din: usize, h: usize) -> Layer {
+    let a = 1.0 / (h as f32).sqrt(); // PyTorch's default init range
+    let mut m = |rows: usize, cols: usize| -> Vec<Vec<f32>> {
+        (0..rows)
+            .map(|_| (0..cols).map(|_| rng.gen_range(-a..a)).collect())
+            .collect()
+    };
+    let (weight_ih, weight_hh) = (m(3 * h, din), m(3 * h, h));
+    let mut v = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.gen_range(-a..a)).collect() };
+    Layer::Gru {
+        weight_ih,
+        weight_hh,
+        bias_ih: v(3 * h),
+        bias_hh: v(3 * h),
+    }
+}
+
+fn normalizer(rng: &mut ChaCha8Rng, n: usize, clip: Option<f64>) -> Normalizer {
+    Normalizer {
+        mean: (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect(),
+        var: (0..n).map(|_| rng.gen_range(0.25..4.0)).collect(),
+        count: 1000.0,
+        eps: 1e-8,
+        clip,
+    }
+}
+
+/// Fixture (a): one network shared by guider and learner, input `[s (4), o (8), indicator]`,
+/// a clip-free normaliser, 13→64 tanh →64 tanh →4 (`loc`, `raw_scale` for 2 actions).
+pub fn mlp_checkpoint() -> CheckpointView {
+    let mut rng = ChaCha8Rng::seed_from_u64(0x6770_6f01);
+    let (s, o) = (4, 8);
+    CheckpointView {
+        format: "gpo-checkpoint".into(),
+        version: 1,
+        task: TaskInfo {
+            name: "fixture-shared-mlp".into(),
+            obs_dim: o,
+            state_dim: s,
+            action: ActionSpace::Continuous {
+                low: vec![-2.0, -0.5],
+                high: vec![2.0, 1.5],
+            },
+        },
+        algo: "gpo-clip".into(),
+        seed: 7,
+        env_steps: 0,
+        policy: PolicySection {
+            learner_input: InputLayout::Shared {
+                guider_indicator: 1.0,
+                learner_indicator: 0.0,
+            },
+            learner: Actor {
+                normalizer: Some(normalizer(&mut rng, s + o + 1, None)),
+                network: Network {
+                    input_dim: s + o + 1,
+                    layers: vec![
+                        dense(&mut rng, s + o + 1, 64),
+                        Layer::Tanh,
+                        dense(&mut rng, 64, 64),
+                        Layer::Tanh,
+                        dense(&mut rng, 64, 4),
+                    ],
+                },
+            },
+            guider: None,
+            head: HeadParams::TanhGaussian { min_scale: 0.001 },
+        },
+    }
+}
+
+/// Fixture (b): separate networks; the learner is recurrent on `o (6)`:
+/// normalise (clip 5) → 6→32 leaky_relu(0.01) → GRU 16 → 16→3 logits.
+pub fn gru_checkpoint() -> CheckpointView {
+    let mut rng = ChaCha8Rng::seed_from_u64(0x6770_6f02);
+    let (s, o) = (3, 6);
+    CheckpointView {
+        format: "gpo-checkpoint".into(),
+        version: 1,
+        task: TaskInfo {
+            name: "fixture-gru".into(),
+            obs_dim: o,
+            state_dim: s,
+            action: ActionSpace::Discrete { n: 3 },
+        },
+        algo: "gpo-penalty".into(),
+        seed: 11,
+        env_steps: 0,
+        policy: PolicySection {
+            learner_input: InputLayout::Direct,
+            learner: Actor {
+                normalizer: Some(normalizer(&mut rng, o, Some(5.0))),
+                network: Network {
+                    input_dim: o,
+                    layers: vec![
+                        dense(&mut rng, o, 32),
+                        Layer::LeakyRelu { alpha: 0.01 },
+                        gru(&mut rng, 32, 16),
+                        dense(&mut rng, 16, 3),
+                    ],
+                },
+            },
+            guider: Some(Actor {
+                normalizer: None,
+                network: Network {
+                    input_dim: s + o,
+                    layers: vec![
+                        dense(&mut rng, s + o, 16),
+                        Layer::Tanh,
+                        dense(&mut rng, 16, 3),
+                    ],
+                },
+            }),
+            head: HeadParams::Categorical,
+        },
+    }
+}
+
+/// The fixtures: (name, checkpoint).
+pub fn fixtures() -> Vec<(&'static str, CheckpointView)> {
+    vec![("mlp", mlp_checkpoint()), ("gru", gru_checkpoint())]
+}
+
+/// The checkpoint file bytes of a fixture, with a note on how it was made.
+pub fn checkpoint_bytes(view: &CheckpointView) -> Vec<u8> {
+    let mut value = serde_json::to_value(view).unwrap();
+    value.as_object_mut().unwrap().insert(
+        "fixture".into(),
+        "made by tests/support/mod.rs; regenerate with UPDATE_GOLDEN=1 cargo test --test golden"
+            .into(),
+    );
+    let mut out = serde_json::to_vec_pretty(&value).unwrap();
+    out.push(b'\n');
+    out
+}
+
+/// Path of a fixture's checkpoint.
+pub fn checkpoint_path(name: &str) -> PathBuf {
+    fixture(&format!("checkpoints/{name}.json"))
+}
+
+/// Path of a fixture's golden crate.
+pub fn golden_dir(name: &str) -> PathBuf {
+    fixture(&format!("golden/{name}"))
+}
+
+/// Every file under `dir`, as relative paths, sorted.
+pub fn list_files(dir: &Path) -> Vec<PathBuf> {
+    fn walk(base: &Path, dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(base, &p, out);
+            } else {
+                out.push(p.strip_prefix(base).unwrap().to_owned());
+            }
+        }
+    }
+    let mut out = vec![];
+    if dir.exists() {
+        walk(dir, dir, &mut out);
+    }
+    out.sort();
+    out
+}
