@@ -125,6 +125,11 @@ fn check_layer_types(path: &Path, value: &Value, at: String) -> Result<()> {
                 };
                 if let (true, Value::Array(items)) = (key == "layers", child) {
                     for (i, item) in items.iter().enumerate() {
+                        if let Some(fields) = item.as_object() {
+                            for (k, v) in fields.iter().filter(|(_, v)| v.is_array()) {
+                                check_numeric(path, v, &format!("{here}[{i}].{k}"))?;
+                            }
+                        }
                         if let Some(name) = item.get("type").and_then(Value::as_str) {
                             if !LAYER_TYPES.contains(&name) {
                                 return Err(ExportError::UnknownLayer {
@@ -146,6 +151,23 @@ fn check_layer_types(path: &Path, value: &Value, at: String) -> Result<()> {
             .enumerate()
             .try_for_each(|(i, item)| check_layer_types(path, item, format!("{at}[{i}]"))),
         _ => Ok(()),
+    }
+}
+
+/// Every leaf of a (nested) parameter array must be a number. serde cannot
+/// report paths inside internally tagged enums (layers), so this pass does.
+fn check_numeric(path: &Path, value: &Value, at: &str) -> Result<()> {
+    match value {
+        Value::Number(_) => Ok(()),
+        Value::Array(items) => items
+            .iter()
+            .enumerate()
+            .try_for_each(|(i, item)| check_numeric(path, item, &format!("{at}[{i}]"))),
+        other => Err(ExportError::Json {
+            path: path.to_owned(),
+            field: at.to_owned(),
+            message: format!("is {other}, expected a number"),
+        }),
     }
 }
 

@@ -1,0 +1,151 @@
+//! The generated controllers and the interpreter compute the same bits; both stay within a stated tolerance of exact arithmetic.
+//!
+//! Tolerances (measured maxima on these fixtures: 2.4e-7 and 3.1e-7, see
+//! `freeze_preserves_actions.rs`, which prints them):
+//! - MLP actions vs the f64 reference: `|Δ| ≤ 2e-6·(high − low)` for
+//!   observations in ±1e3 (f32 rounding through two 64-wide tanh layers).
+//! - GRU logits vs the f64 reference: `|Δ| ≤ 2e-6·(1 + |logit|)` over 12-step
+//!   sequences; the argmax agrees wherever the reference margin exceeds that.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod support;
+
+use fixture_gru::Controller as GruController;
+use fixture_mlp::Controller as MlpController;
+use gpo_export::interp::{Action, Interpreter};
+use gpo_export::model::Model;
+use gpo_export::reference;
+use gpo_runtime::Policy;
+use proptest::prelude::*;
+use std::sync::LazyLock;
+
+static MLP: LazyLock<Model> =
+    LazyLock::new(|| Model::load(&support::golden_dir("mlp").join("model.json")).unwrap());
+static GRU: LazyLock<Model> =
+    LazyLock::new(|| Model::load(&support::golden_dir("gru").join("model.json")).unwrap());
+
+fn model(name: &str) -> &'static Model {
+    if name == "mlp" {
+        &MLP
+    } else {
+        &GRU
+    }
+}
+
+fn value() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        6 => -3.0f32..3.0,
+        2 => -1.0e3f32..1.0e3,
+        1 => Just(0.0f32),
+        1 => Just(-0.0f32),
+    ]
+}
+
+const MLP_TOL: f64 = 2e-6;
+const GRU_TOL: f64 = 2e-6;
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 10_000, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn mlp_generated_equals_interpreter_bitwise(obs in prop::array::uniform8(value())) {
+        let m = model("mlp");
+        let mut interp = Interpreter::new(m).unwrap();
+        let mut ctrl = MlpController::new();
+        let generated = ctrl.act(&obs);
+        let Action::Continuous(interpreted) = interp.act(&obs).unwrap() else { panic!("continuous head") };
+        prop_assert_eq!(generated.map(f32::to_bits).to_vec(), interpreted.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+
+        let obs64: Vec<f64> = obs.iter().map(|&v| f64::from(v)).collect();
+        let want = reference::head(&m.head, &reference::model_head_input(m, &obs64, &mut vec![]));
+        let (low, high) = m.head.limits().unwrap();
+        for (k, (g, w)) in generated.iter().zip(&want).enumerate() {
+            let range = f64::from(high[k] - low[k]);
+            prop_assert!((f64::from(*g) - w).abs() <= MLP_TOL * range, "action {}: {} vs {}", k, g, w);
+        }
+    }
+
+    #[test]
+    fn gru_generated_equals_interpreter_bitwise(seq in prop::collection::vec(prop::array::uniform6(value()), 1..12)) {
+        let m = model("gru");
+        let mut interp = Interpreter::new(m).unwrap();
+        let mut ctrl = GruController::new();
+        let mut state = vec![];
+        for obs in &seq {
+            let generated = ctrl.act(obs);
+            let logits = interp.head_input(obs).unwrap().to_vec();
+            let interpreted = gpo_export::interp::apply_head(&m.head, &logits);
+            prop_assert_eq!(Action::Discrete(generated), interpreted);
+
+            let obs64: Vec<f64> = obs.iter().map(|&v| f64::from(v)).collect();
+            let want = reference::model_head_input(m, &obs64, &mut state);
+            for (g, w) in logits.iter().zip(&want) {
+                prop_assert!((f64::from(*g) - w).abs() <= GRU_TOL * (1.0 + w.abs()), "logit {} vs {}", g, w);
+            }
+            let mut sorted = want.clone();
+            sorted.sort_by(|a, b| b.total_cmp(a));
+            if sorted[0] - sorted[1] > 2.0 * GRU_TOL * (1.0 + sorted[0].abs()) {
+                let best = want.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0;
+                prop_assert_eq!(generated, best);
+            }
+        }
+        // The interpreter's hidden state is bit-identical too: one more step after a reset agrees.
+        ctrl.reset();
+        interp.reset();
+        prop_assert_eq!(Action::Discrete(ctrl.act(&seq[0])), interp.act(&seq[0]).unwrap());
+    }
+
+    #[test]
+    fn non_finite_observations_give_in_range_actions(obs in prop::array::uniform8(prop_oneof![
+        Just(f32::NAN), Just(f32::INFINITY), Just(f32::NEG_INFINITY), Just(f32::MAX), -1.0f32..1.0,
+    ])) {
+        let m = model("mlp");
+        let (low, high) = m.head.limits().unwrap();
+        let a = MlpController::new().act(&obs);
+        let Action::Continuous(b) = Interpreter::new(m).unwrap().act(&obs).unwrap() else { panic!() };
+        for k in 0..2 {
+            prop_assert!(a[k] >= low[k] && a[k] <= high[k], "{:?}", a);
+            prop_assert_eq!(a[k].to_bits(), b[k].to_bits());
+        }
+    }
+}
+
+#[test]
+fn gru_with_non_finite_observations_picks_a_valid_action() {
+    let mut ctrl = GruController::new();
+    for obs in [
+        [f32::NAN; 6],
+        [f32::INFINITY; 6],
+        [f32::NEG_INFINITY; 6],
+        [1.0; 6],
+    ] {
+        assert!(ctrl.act(&obs) < fixture_gru::ACTION_COUNT);
+    }
+}
+
+#[test]
+fn generated_constants_match_the_export_report() {
+    for (name, weight_bytes, ram, macs) in [
+        (
+            "mlp",
+            fixture_mlp::WEIGHT_BYTES,
+            fixture_mlp::RAM_BYTES,
+            fixture_mlp::MACS,
+        ),
+        (
+            "gru",
+            fixture_gru::WEIGHT_BYTES,
+            fixture_gru::RAM_BYTES,
+            fixture_gru::MACS,
+        ),
+    ] {
+        let r = gpo_export::report::ExportReport::new(model(name)).unwrap();
+        assert_eq!(
+            (r.weight_bytes, r.ram_bytes, r.macs),
+            (weight_bytes, ram, macs),
+            "{name}"
+        );
+    }
+    // Hand count for the MLP: 8·64 + 64·64 + 64·2 MACs.
+    assert_eq!(fixture_mlp::MACS, 8 * 64 + 64 * 64 + 64 * 2);
+}
