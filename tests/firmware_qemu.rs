@@ -6,7 +6,7 @@
 //! derives instructions per inference from SysTick, calibrated in the same
 //! run against a loop of known length. The figures are printed and written
 //! to `target/firmware/figures.txt`.
-#![allow(clippy::unwrap_used, clippy::expect_used)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod support;
 

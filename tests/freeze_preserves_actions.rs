@@ -5,7 +5,7 @@
 //! deployed slice. Tolerances: MLP actions `|Δ| ≤ 2e-6·(high − low)`; GRU
 //! logits `|Δ| ≤ 2e-6·(1 + |logit|)` and the same argmax wherever the
 //! reference margin exceeds twice that (measured: 2.4e-7 and 3.1e-7).
-#![allow(clippy::unwrap_used, clippy::expect_used)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod support;
 

@@ -6,7 +6,7 @@
 //!   observations in ±1e3 (f32 rounding through two 64-wide tanh layers).
 //! - GRU logits vs the f64 reference: `|Δ| ≤ 2e-6·(1 + |logit|)` over 12-step
 //!   sequences; the argmax agrees wherever the reference margin exceeds that.
-#![allow(clippy::unwrap_used, clippy::expect_used)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod support;
 

@@ -5,7 +5,7 @@
 //! - [`model`]: `model.json`, the frozen learner.
 //! - [`freeze`](mod@freeze): checkpoint → model (fold constants and the normaliser, drop guider and critic).
 //! - [`interp`]: runs a model through the `gpo-runtime` kernels, bit-identical to generated code.
-//! - [`reference`]: an independent f64 forward pass for tolerance checks.
+//! - [`reference`](mod@reference): an independent f64 forward pass for tolerance checks.
 //! - [`codegen`]: model → crate; [`report`]: flash, RAM, MACs.
 //!
 //! ```no_run

@@ -1,5 +1,5 @@
 //! Shared test support: the fixture generator and paths into `fixtures/`.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::path::{Path, PathBuf};
 
