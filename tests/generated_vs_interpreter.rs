@@ -2,8 +2,9 @@
 //!
 //! Tolerances (measured maxima on these fixtures: 2.4e-7 and 3.1e-7, see
 //! `freeze_preserves_actions.rs`, which prints them):
-//! - MLP actions vs the f64 reference: `|Δ| ≤ 2e-6·(high − low)` for
-//!   observations in ±1e3 (f32 rounding through two 64-wide tanh layers).
+//! - MLP actions vs the f64 reference: `|Δ| ≤ 2e-6·(high − low)·max(1, ‖obs‖∞/3)`.
+//!   Rounding in the first layer grows with the input's magnitude (first-order
+//!   model: error ∝ |x|), so the bound scales beyond the operating range ±3.
 //! - GRU logits vs the f64 reference: `|Δ| ≤ 2e-6·(1 + |logit|)` over 12-step
 //!   sequences; the argmax agrees wherever the reference margin exceeds that.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -61,7 +62,8 @@ proptest! {
         let (low, high) = m.head.limits().unwrap();
         for (k, (g, w)) in generated.iter().zip(&want).enumerate() {
             let range = f64::from(high[k] - low[k]);
-            prop_assert!((f64::from(*g) - w).abs() <= MLP_TOL * range, "action {}: {} vs {}", k, g, w);
+            let scale = obs.iter().fold(1.0f64, |m, v| m.max(f64::from(v.abs()) / 3.0));
+            prop_assert!((f64::from(*g) - w).abs() <= MLP_TOL * range * scale, "action {}: {} vs {}", k, g, w);
         }
     }
 
