@@ -217,3 +217,75 @@ impl Model {
         crate::output::write_file(path, &self.to_bytes()?, overwrite)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn model_with(values: Vec<f32>) -> Model {
+        let n = values.len();
+        Model::new(
+            Provenance {
+                checkpoint_sha256: "00".into(),
+                task: "t".into(),
+                algo: "a".into(),
+                seed: 1,
+                env_steps: 2,
+            },
+            n,
+            vec![Layer::Dense {
+                weight: vec![values.clone()],
+                bias: vec![values[0]],
+            }],
+            ActionHead::GaussianMean {
+                low: vec![-1.0],
+                high: vec![1.0],
+            },
+        )
+    }
+
+    proptest! {
+        #[test]
+        fn floats_round_trip_bit_exactly(bits in prop::collection::vec(any::<u32>(), 1..64)) {
+            let values: Vec<f32> = bits.into_iter().map(f32::from_bits).filter(|v| v.is_finite()).collect();
+            prop_assume!(!values.is_empty());
+            let m = model_with(values.clone());
+            let bytes = m.to_bytes().unwrap();
+            let back: Model = document::decode(Path::new("m.json"), &bytes, MODEL_FORMAT, MODEL_VERSION).unwrap();
+            let Layer::Dense { weight, .. } = &back.layers[0] else { panic!() };
+            prop_assert_eq!(
+                weight[0].iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                values.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            );
+            // Identical input gives identical bytes.
+            prop_assert_eq!(back.to_bytes().unwrap(), bytes);
+        }
+    }
+
+    #[test]
+    fn unknown_fields_are_rejected() {
+        let mut v = serde_json::to_value(model_with(vec![1.0])).unwrap();
+        v.as_object_mut().unwrap().insert("extra".into(), 1.into());
+        let e = document::decode::<Model>(
+            Path::new("m.json"),
+            v.to_string().as_bytes(),
+            MODEL_FORMAT,
+            MODEL_VERSION,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("extra"), "{e}");
+    }
+
+    #[test]
+    fn head_limits_are_validated() {
+        let mut m = model_with(vec![1.0]);
+        m.head = ActionHead::TanhGaussianMean {
+            low: vec![2.0],
+            high: vec![1.0],
+        };
+        assert!(
+            matches!(m.validate(), Err(ModelError::InvalidValue { field, .. }) if field == "head.low[0]")
+        );
+    }
+}
