@@ -4,8 +4,11 @@
 //! under `"policy"` beside the training state, so `gpo export` reads exactly
 //! what training wrote.
 
+pub mod algo;
 pub mod dist;
+pub mod env;
 pub mod nets;
+pub mod normalizer;
 pub mod optim;
 
 /// Errors of the training crate.

@@ -1,0 +1,128 @@
+//! The batch environment interface and the task registry.
+//!
+//! Every task exposes, per env, a learner observation `o` (partial, possibly
+//! noisy) and a privileged state `s` (what the guider additionally sees).
+//! Batches are column-per-env matrices: `o` is `[O, B]`, `s` is `[S, B]`,
+//! actions `[A, B]` in environment units (a discrete action is its index).
+//! Environments reset themselves when an episode ends and report the final
+//! observation, so a truncated episode can still be bootstrapped.
+
+pub mod tigerdoor;
+
+use nalgebra::DMatrix;
+use serde_json::Value;
+
+use gpo_export::checkpoint::{ActionSpace, TaskInfo};
+
+/// Static facts of a task.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvSpec {
+    /// Task name, e.g. `tigerdoor-alt`.
+    pub name: String,
+    /// Learner observation length `O`.
+    pub obs_dim: usize,
+    /// Privileged state length `S`.
+    pub state_dim: usize,
+    /// Action space.
+    pub action: ActionSpace,
+    /// Steps after which an episode is truncated.
+    pub max_steps: usize,
+}
+
+impl EnvSpec {
+    /// The checkpoint's task section.
+    pub fn task_info(&self) -> TaskInfo {
+        TaskInfo {
+            name: self.name.clone(),
+            obs_dim: self.obs_dim,
+            state_dim: self.state_dim,
+            action: self.action.clone(),
+        }
+    }
+}
+
+/// What one batched step returns; vectors are `[B]`, matrices `[·, B]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    /// Rewards.
+    pub reward: Vec<f64>,
+    /// The episode ended (no bootstrap).
+    pub terminated: Vec<bool>,
+    /// The episode was cut by the time limit (bootstrap from `final_obs`).
+    pub truncated: Vec<bool>,
+    /// For envs that ended: the last observation before the reset (`[O, B]`;
+    /// other columns are unspecified).
+    pub final_obs: DMatrix<f64>,
+    /// Likewise the last privileged state (`[S, B]`).
+    pub final_state: DMatrix<f64>,
+}
+
+/// A batch of independent environments of one task.
+pub trait VecEnv: Send {
+    /// Static facts.
+    fn spec(&self) -> &EnvSpec;
+    /// Number of environments `B`.
+    fn num_envs(&self) -> usize;
+    /// The current learner observations `[O, B]` and privileged states `[S, B]`.
+    fn observe(&self) -> (DMatrix<f64>, DMatrix<f64>);
+    /// Applies one action per env (columns of `[A, B]`); auto-resets ended episodes.
+    fn step(&mut self, actions: &DMatrix<f64>) -> Step;
+    /// Everything needed to continue bit-exactly (episode state and RNGs).
+    fn save_state(&self) -> Value;
+    /// Restores [`VecEnv::save_state`]'s output.
+    fn load_state(&mut self, state: &Value) -> Result<(), serde_json::Error>;
+}
+
+/// Tasks by name, with a one-line description each.
+pub const TASKS: [(&str, &str); 2] = [
+    (
+        "tigerdoor",
+        "tiger behind one of two doors; listen (−0.1) to learn which, open the right one (+1)",
+    ),
+    (
+        "tigerdoor-alt",
+        "one step, no listening: (left, left) pays 2, (right, right) 1; the learner sees nothing",
+    ),
+];
+
+/// Builds `num_envs` environments of `task`, seeded from `seed`.
+pub fn make(task: &str, num_envs: usize, seed: u64) -> Option<Box<dyn VecEnv>> {
+    match task {
+        "tigerdoor" => Some(Box::new(tigerdoor::TigerDoor::new(
+            tigerdoor::Variant::Classic,
+            num_envs,
+            seed,
+        ))),
+        "tigerdoor-alt" => Some(Box::new(tigerdoor::TigerDoor::new(
+            tigerdoor::Variant::Alt,
+            num_envs,
+            seed,
+        ))),
+        _ => None,
+    }
+}
+
+/// The closest known task name to `name` (for "did you mean").
+pub fn suggest(name: &str) -> Option<&'static str> {
+    fn distance(a: &str, b: &str) -> usize {
+        let b: Vec<char> = b.chars().collect();
+        let mut prev: Vec<usize> = (0..=b.len()).collect();
+        for (i, ca) in a.chars().enumerate() {
+            let mut cur = vec![i + 1];
+            for (j, cb) in b.iter().enumerate() {
+                cur.push(
+                    (prev[j] + usize::from(ca != *cb))
+                        .min(prev[j + 1] + 1)
+                        .min(cur[j] + 1),
+                );
+            }
+            prev = cur;
+        }
+        prev[b.len()]
+    }
+    TASKS
+        .iter()
+        .map(|(t, _)| *t)
+        .min_by_key(|t| distance(name, t))
+        .filter(|t| distance(name, t) <= 3)
+}
