@@ -19,14 +19,26 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Train a learner (and guider) with an algorithm of the PPO/GPO family.
+    Train(commands::train::TrainArgs),
+    /// Evaluate a checkpoint's learner and guider.
+    Eval(commands::train::EvalArgs),
     /// Freeze a checkpoint's learner and generate a `no_std` controller crate.
     Export(commands::export::ExportArgs),
+    /// List the tasks.
+    Tasks,
+    /// List the algorithms.
+    Algos,
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Train(args) => commands::train::run(&args),
+        Command::Eval(args) => commands::train::eval(&args),
         Command::Export(args) => commands::export::run(&args),
+        Command::Tasks => Ok(commands::train::tasks()),
+        Command::Algos => Ok(commands::train::algos()),
     };
     match result {
         Ok(code) => code,

@@ -1,3 +1,4 @@
 //! One module per `gpo` subcommand.
 
 pub mod export;
+pub mod train;

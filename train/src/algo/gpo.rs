@@ -22,6 +22,22 @@ impl InnerClip {
     }
 }
 
+/// How the guider's halt is decided.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Halt {
+    /// The paper's equation and the authors' code: the double-clipped ratio
+    /// inside PPO's `min`. It leaks: when `π̂/β < (1 − ε)/(1 + δ)` the outer
+    /// clip raises the constant term to `(1 − ε)·A`, so for `μ/β < 1 − ε`
+    /// the unclipped term is the minimum and the guider moves further from
+    /// π even though `μ/π̂ > 1 + δ` and `A > 0`.
+    Formula,
+    /// The halting conditions as the paper states them in words: no
+    /// gradient whenever `A > 0` and `μ/π̂ > 1 + δ`, or `A < 0` and
+    /// `μ/π̂ < 1 − δ`; otherwise as [`Halt::Formula`].
+    Strict,
+}
+
 /// The GPO-clip guider surrogate for one sample and its `∂/∂logμ`:
 /// `min(ρ_μ A, clip(clip(μ/π̂)·π̂/β, 1 − ε, 1 + ε)·A)`, `ρ_μ = μ/β`, π̂
 /// stop-gradient. When `μ/π̂` leaves the inner band in the direction `A`
@@ -34,6 +50,7 @@ pub fn double_clip_surrogate(
     adv: f64,
     inner: InnerClip,
     eps: f64,
+    halt: Halt,
 ) -> (f64, f64) {
     let (lo, hi) = inner.log_bounds();
     let inner_log = logp_mu - logp_pi;
@@ -43,6 +60,10 @@ pub fn double_clip_surrogate(
     let rho = (logp_mu - logp_beta).exp();
     let surr1 = rho * adv;
     let surr2 = r2.clamp(1.0 - eps, 1.0 + eps) * adv;
+    let moving_away = (adv > 0.0 && inner_log > hi) || (adv < 0.0 && inner_log < lo);
+    if halt == Halt::Strict && moving_away {
+        return (surr1.min(surr2), 0.0);
+    }
     if surr1 <= surr2 {
         (surr1, surr1)
     } else if inner_active || outer_active {
@@ -105,18 +126,18 @@ mod tests {
     fn double_clip_halts_guider_beyond_one_plus_delta_with_positive_advantage() {
         // β = π̂ (logs 0), μ/π̂ = e^0.5 ≈ 1.65 > 1.2, A = 1: the clipped term
         // (1.2·1) is the minimum and constant, so the guider's gradient is 0.
-        let (f, g) = double_clip_surrogate(0.5, 0.0, 0.0, 1.0, DELTA, 0.3);
+        let (f, g) = double_clip_surrogate(0.5, 0.0, 0.0, 1.0, DELTA, 0.3, Halt::Formula);
         assert!((f - 1.2).abs() < 1e-12, "{f}");
         assert_eq!(g, 0.0);
         // Inside the band the guider still moves: μ/π̂ = e^0.1, ∂ = ρA = e^0.1.
-        let (_, g) = double_clip_surrogate(0.1, 0.0, 0.0, 1.0, DELTA, 0.3);
+        let (_, g) = double_clip_surrogate(0.1, 0.0, 0.0, 1.0, DELTA, 0.3, Halt::Formula);
         assert!((g - 0.1f64.exp()).abs() < 1e-12);
     }
 
     #[test]
     fn double_clip_mirror_case_below_one_minus_delta_with_negative_advantage() {
         // μ/π̂ = e^−0.5 ≈ 0.61 < 0.8, A = −1: min(−0.61, −0.8) = −0.8 is the clipped, constant term.
-        let (f, g) = double_clip_surrogate(-0.5, 0.0, 0.0, -1.0, DELTA, 0.3);
+        let (f, g) = double_clip_surrogate(-0.5, 0.0, 0.0, -1.0, DELTA, 0.3, Halt::Formula);
         assert!((f + 0.8).abs() < 1e-12, "{f}");
         assert_eq!(g, 0.0);
     }
@@ -125,7 +146,7 @@ mod tests {
     fn double_clip_lets_the_guider_return_toward_the_learner() {
         // μ/π̂ > 1 + δ but A < 0: moving μ down (toward π̂) is rewarded, the
         // unclipped term is the minimum, gradient ρA.
-        let (f, g) = double_clip_surrogate(0.5, 0.0, 0.0, -1.0, DELTA, 0.3);
+        let (f, g) = double_clip_surrogate(0.5, 0.0, 0.0, -1.0, DELTA, 0.3, Halt::Formula);
         assert!((f + 0.5f64.exp()).abs() < 1e-12 && (g + 0.5f64.exp()).abs() < 1e-12);
     }
 
@@ -134,8 +155,23 @@ mod tests {
         // π̂/β = e^−0.3 (learner below behaviour), μ/β = e^0.1, A = 1.
         // Inner log ratio μ/π̂ = 0.4 > ln 1.2 ≈ 0.182 → clamped; r2 = 1.2·e^−0.3 ≈ 0.889,
         // surr1 = e^0.1 ≈ 1.105 > surr2 = 0.889 → f = 0.889, no gradient.
-        let (f, g) = double_clip_surrogate(0.1, -0.3, 0.0, 1.0, DELTA, 0.3);
+        let (f, g) = double_clip_surrogate(0.1, -0.3, 0.0, 1.0, DELTA, 0.3, Halt::Formula);
         assert!((f - 1.2 * (-0.3f64).exp()).abs() < 1e-12 && g == 0.0, "{f}");
+    }
+
+    #[test]
+    fn the_formula_leaks_where_the_learner_is_far_below_the_behaviour_policy() {
+        // π̂/β = 0.26, μ/β = 0.75, so μ/π̂ ≈ 2.9 > 1 + δ, A = 1. The outer clip
+        // raises the constant term to 0.8·A > 0.75·A, so the formula's minimum
+        // is the unclipped term and the guider is pushed further from π.
+        let (lp, lm) = (0.26f64.ln(), 0.75f64.ln());
+        let (_, g) = double_clip_surrogate(lm, lp, 0.0, 1.0, DELTA, 0.2, Halt::Formula);
+        assert!((g - 0.75).abs() < 1e-12, "formula: {g}");
+        let (f, g) = double_clip_surrogate(lm, lp, 0.0, 1.0, DELTA, 0.2, Halt::Strict);
+        assert!(g == 0.0 && (f - 0.75).abs() < 1e-12, "strict: {f} {g}");
+        // Moving back toward π is still allowed under the strict rule (A < 0).
+        let (_, g) = double_clip_surrogate(lm, lp, 0.0, -1.0, DELTA, 0.2, Halt::Strict);
+        assert!(g < 0.0);
     }
 
     #[test]

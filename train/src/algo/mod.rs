@@ -3,6 +3,7 @@
 pub mod gae;
 pub mod gpo;
 pub mod ppo;
+pub mod update;
 
 use serde::{Deserialize, Serialize};
 

@@ -1,0 +1,292 @@
+//! `gpo train`, `gpo eval`, `gpo tasks`, `gpo algos`.
+
+use std::fs::OpenOptions;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use gpo_train::algo::{Algo, Role};
+use gpo_train::checkpoint::Checkpoint;
+use gpo_train::config::TrainConfig;
+use gpo_train::env;
+use gpo_train::eval::evaluate;
+use gpo_train::plot::{self, Series};
+use gpo_train::trainer::Trainer;
+
+/// Arguments of `gpo train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Task (`gpo tasks`).
+    #[arg(long, default_value = "tigerdoor-alt")]
+    task: String,
+    /// Algorithm (`gpo algos`).
+    #[arg(long, default_value = "gpo-clip")]
+    algo: String,
+    /// Seed of every random stream.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Environment steps (rounded up to whole iterations).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// TOML file whose keys override the task's defaults (unknown keys are errors).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Output directory: checkpoint.json, metrics.jsonl, curves.svg.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Continue the run in DIR from its checkpoint (bit-exactly; --steps may raise the total).
+    #[arg(long)]
+    resume: bool,
+    /// Write the checkpoint every N iterations (and always at the end).
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    checkpoint_every: u64,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn parse_algo(name: &str) -> Result<Algo> {
+    Algo::parse(name).with_context(|| {
+        format!(
+            "unknown algorithm {name:?}; one of: {}",
+            Algo::ALL.map(|a| a.name()).join(", ")
+        )
+    })
+}
+
+/// `(env_steps, learner_return, guider_return)` of one iteration.
+type Point = (f64, Option<f64>, Option<f64>);
+
+fn write_curves(out: &Path, metrics: &[Point], title: &str) -> Result<()> {
+    let pick = |f: fn(&Point) -> Option<f64>| -> Vec<(f64, f64)> {
+        metrics
+            .iter()
+            .filter_map(|m| f(m).map(|v| (m.0, v)))
+            .collect()
+    };
+    let mut series = vec![Series {
+        label: "learner".into(),
+        points: pick(|m| m.1),
+        band: None,
+    }];
+    let guider = pick(|m| m.2);
+    if !guider.is_empty() {
+        series.push(Series {
+            label: "guider".into(),
+            points: guider,
+            band: None,
+        });
+    }
+    plot::curves(&out.join("curves.svg"), title, &series)?;
+    Ok(())
+}
+
+/// Runs `gpo train`.
+pub fn run(args: &TrainArgs) -> Result<ExitCode> {
+    let ckpt_path = args.out.join("checkpoint.json");
+    let mut trainer = if args.resume {
+        let ckpt = Checkpoint::load(&ckpt_path)?;
+        let mut t = Trainer::resume(ckpt, &ckpt_path.display().to_string())?;
+        if let Some(steps) = args.steps {
+            t.cfg.total_steps = steps;
+        }
+        t
+    } else {
+        if ckpt_path.exists() {
+            bail!("{}: a run already exists here; pass --resume to continue it or choose another --out", ckpt_path.display());
+        }
+        let algo = parse_algo(&args.algo)?;
+        if env::make(&args.task, 1, 0).is_none() {
+            let hint = env::suggest(&args.task)
+                .map(|s| format!(" (did you mean {s:?}?)"))
+                .unwrap_or_default();
+            bail!("unknown task {:?}{hint}; `gpo tasks` lists them", args.task);
+        }
+        let mut cfg = TrainConfig::defaults(&args.task, algo);
+        if let Some(path) = &args.config {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            cfg = TrainConfig::with_toml(&cfg, &text, &path.display().to_string())?;
+            cfg.task = args.task.clone();
+            cfg.algo = algo;
+        }
+        if let Some(seed) = args.seed {
+            cfg.seed = seed;
+        }
+        if let Some(steps) = args.steps {
+            cfg.total_steps = steps;
+        }
+        Trainer::new(cfg)?
+    };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let metrics_path = args.out.join("metrics.jsonl");
+    if !args.resume {
+        // A fresh run starts a fresh log.
+        std::fs::write(&metrics_path, b"")
+            .with_context(|| format!("writing {}", metrics_path.display()))?;
+    }
+    let mut log = OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(&metrics_path)
+        .with_context(|| format!("opening {}", metrics_path.display()))?;
+    let mut history: Vec<Point> = std::fs::read_to_string(&metrics_path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .map(|v| {
+            (
+                v["env_steps"].as_f64().unwrap_or(0.0),
+                v["learner_return"].as_f64(),
+                v["guider_return"].as_f64(),
+            )
+        })
+        .collect();
+    let total = trainer.cfg.iterations();
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(total)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} it  {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_position(trainer.iteration);
+    let title = format!(
+        "{} on {} (seed {})",
+        trainer.cfg.algo.name(),
+        trainer.cfg.task,
+        trainer.cfg.seed
+    );
+    while !trainer.done() {
+        let m = trainer.step();
+        writeln!(log, "{}", m.to_json())
+            .with_context(|| format!("writing {}", metrics_path.display()))?;
+        history.push((m.env_steps as f64, m.learner_return, m.guider_return));
+        let fmt = |v: Option<f64>| v.map_or("–".into(), |v| format!("{v:.3}"));
+        bar.set_message(format!(
+            "{:.0} steps/s  learner {}  guider {}  kl {:.4}  α {:.3}",
+            m.steps_per_s,
+            fmt(m.learner_return),
+            fmt(m.guider_return),
+            m.stats.kl,
+            m.alpha
+        ));
+        bar.set_position(trainer.iteration);
+        if trainer.iteration % args.checkpoint_every.max(1) == 0 || trainer.done() {
+            trainer.checkpoint().save(&ckpt_path)?;
+        }
+    }
+    bar.finish_and_clear();
+    write_curves(&args.out, &history, &title)?;
+    let last = history.last().copied().unwrap_or((0.0, None, None));
+    println!(
+        "trained {} on {} for {} env steps: learner return {}, guider return {}",
+        trainer.cfg.algo.name(),
+        trainer.cfg.task,
+        trainer.env_steps(),
+        last.1.map_or("n/a".into(), |v| format!("{v:.3}")),
+        last.2.map_or("n/a".into(), |v| format!("{v:.3}"))
+    );
+    println!(
+        "wrote {}, {}, {}",
+        ckpt_path.display(),
+        metrics_path.display(),
+        args.out.join("curves.svg").display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Arguments of `gpo eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Checkpoint written by `gpo train`.
+    #[arg(long, value_name = "FILE")]
+    checkpoint: PathBuf,
+    /// Episodes to average.
+    #[arg(long, default_value_t = 1000)]
+    episodes: usize,
+    /// Seed of the evaluation episodes.
+    #[arg(long, default_value_t = 12345)]
+    seed: u64,
+    /// Use the deployed action (argmax or mean) instead of sampling.
+    #[arg(long)]
+    deterministic: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `gpo eval`.
+pub fn eval(args: &EvalArgs) -> Result<ExitCode> {
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let ckpt = Checkpoint::load(&args.checkpoint)?;
+    let agent = &ckpt.state.agent;
+    let task = &ckpt.config.task;
+    let learner = evaluate(
+        agent,
+        task,
+        Role::Learner,
+        args.episodes,
+        args.seed,
+        args.deterministic,
+    )
+    .with_context(|| {
+        format!(
+            "{}: task {task:?} is not known to this build",
+            args.checkpoint.display()
+        )
+    })?;
+    let guider = evaluate(
+        agent,
+        task,
+        Role::Guider,
+        args.episodes,
+        args.seed,
+        args.deterministic,
+    );
+    if args.json {
+        let v = serde_json::json!({
+            "learner_return_mean": learner.mean,
+            "learner_return_std": learner.std,
+            "guider_return_mean": guider.map(|g| g.mean),
+            "guider_return_std": guider.map(|g| g.std),
+            "episodes": args.episodes,
+            "deterministic": args.deterministic,
+        });
+        println!("{v}");
+    } else {
+        println!(
+            "learner: {:.4} ± {:.4} over {} episodes",
+            learner.mean, learner.std, args.episodes
+        );
+        if let Some(g) = guider {
+            println!("guider:  {:.4} ± {:.4}", g.mean, g.std);
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `gpo tasks`.
+pub fn tasks() -> ExitCode {
+    for (name, desc) in env::TASKS {
+        println!("{name:<16} {desc}");
+    }
+    ExitCode::SUCCESS
+}
+
+/// `gpo algos`.
+pub fn algos() -> ExitCode {
+    for a in Algo::ALL {
+        println!("{:<14} {}", a.name(), a.description());
+    }
+    ExitCode::SUCCESS
+}

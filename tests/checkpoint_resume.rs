@@ -1,0 +1,118 @@
+//! Checkpoints are deterministic and resume bit-exactly; a process killed while saving leaves a whole checkpoint.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use gpo_train::algo::Algo;
+use gpo_train::checkpoint::Checkpoint;
+use gpo_train::config::TrainConfig;
+use gpo_train::trainer::Trainer;
+
+fn config(algo: Algo, seed: u64, iterations: u64) -> TrainConfig {
+    let mut c = TrainConfig::defaults("tigerdoor", algo);
+    c.seed = seed;
+    c.num_envs = 8;
+    c.unroll = 16;
+    c.epochs = 2;
+    c.minibatches = 2;
+    c.eval_every = 2;
+    c.eval_episodes = 16;
+    c.total_steps = iterations * c.batch() as u64;
+    c
+}
+
+fn run(cfg: TrainConfig, iterations: u64) -> Trainer {
+    let mut t = Trainer::new(cfg).unwrap();
+    for _ in 0..iterations {
+        t.step();
+    }
+    t
+}
+
+#[test]
+fn same_seed_gives_identical_checkpoint_bytes() {
+    for algo in [Algo::GpoClip, Algo::GpoPenalty, Algo::AdvisorCo] {
+        let a = run(config(algo, 3, 4), 4).checkpoint().to_bytes().unwrap();
+        let b = run(config(algo, 3, 4), 4).checkpoint().to_bytes().unwrap();
+        assert!(a == b, "{}: two runs with seed 3 differ", algo.name());
+        let c = run(config(algo, 4, 4), 4).checkpoint().to_bytes().unwrap();
+        assert!(a != c, "{}: the seed must matter", algo.name());
+    }
+}
+
+#[test]
+fn training_n_plus_m_equals_n_then_save_load_m() {
+    let dir = tempfile::tempdir().unwrap();
+    for algo in [Algo::GpoClip, Algo::GpoPenalty, Algo::Ppo] {
+        let (n, m) = (3, 4);
+        let straight = run(config(algo, 9, n + m), n + m)
+            .checkpoint()
+            .to_bytes()
+            .unwrap();
+        let path = dir.path().join(format!("{}.json", algo.name()));
+        run(config(algo, 9, n + m), n)
+            .checkpoint()
+            .save(&path)
+            .unwrap();
+        let mut resumed = Trainer::resume(Checkpoint::load(&path).unwrap(), "ckpt").unwrap();
+        for _ in 0..m {
+            resumed.step();
+        }
+        let split = resumed.checkpoint().to_bytes().unwrap();
+        assert!(
+            straight == split,
+            "{}: resuming changed the run",
+            algo.name()
+        );
+    }
+}
+
+#[test]
+fn a_killed_writer_leaves_the_old_or_the_new_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut last_iteration = 0;
+    for round in 0..12u64 {
+        let mut args = vec![
+            "train",
+            "--task",
+            "tigerdoor",
+            "--algo",
+            "gpo-clip",
+            "--steps",
+            "100000000",
+        ];
+        args.extend([
+            "--checkpoint-every",
+            "1",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        if round > 0 && out.join("checkpoint.json").exists() {
+            args.push("--resume");
+        }
+        let mut child = Command::new(env!("CARGO_BIN_EXE_gpo"))
+            .args(&args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        // Kill at varying points; checkpoints are written every iteration (a few ms).
+        std::thread::sleep(Duration::from_millis(150 + 37 * round));
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let path = out.join("checkpoint.json");
+        if path.exists() {
+            let c = Checkpoint::load(&path)
+                .unwrap_or_else(|e| panic!("torn checkpoint after kill {}: {e}", round + 1));
+            assert!(
+                c.state.iteration >= last_iteration,
+                "checkpoints only move forward"
+            );
+            last_iteration = c.state.iteration;
+        }
+    }
+    assert!(last_iteration > 0, "at least one checkpoint was written");
+}

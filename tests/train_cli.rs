@@ -1,0 +1,190 @@
+//! `gpo train`, `gpo eval`, `gpo tasks`, `gpo algos` behave as DESIGN.md's contract says.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::process::Command;
+
+fn gpo(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_gpo"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+#[test]
+fn tasks_and_algos_are_listed_one_per_line() {
+    let (code, out, _) = gpo(&["tasks"]);
+    assert_eq!(code, 0);
+    let names: Vec<&str> = out
+        .lines()
+        .map(|l| l.split_whitespace().next().unwrap())
+        .collect();
+    assert_eq!(names, ["tigerdoor", "tigerdoor-alt"]);
+    let (code, out, _) = gpo(&["algos"]);
+    assert_eq!(code, 0);
+    let names: Vec<&str> = out
+        .lines()
+        .map(|l| l.split_whitespace().next().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "ppo",
+            "ppo-asym",
+            "ppo-bc",
+            "a2d",
+            "advisor-co",
+            "gpo-naive",
+            "gpo-penalty",
+            "gpo-clip",
+            "gpo-ablation"
+        ]
+    );
+    assert!(
+        out.lines().all(|l| l.split_whitespace().count() > 3),
+        "each with a description"
+    );
+}
+
+#[test]
+fn train_writes_checkpoint_metrics_and_curves_then_eval_reads_them() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("run");
+    let (code, stdout, err) = gpo(&[
+        "train",
+        "--task",
+        "tigerdoor",
+        "--algo",
+        "gpo-penalty",
+        "--steps",
+        "8192",
+        "--seed",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("learner return"), "{stdout}");
+    let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = metrics
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 8, "8192 steps = 8 iterations of 16 × 64");
+    for key in [
+        "env_steps",
+        "learner_return",
+        "guider_return",
+        "kl",
+        "alpha",
+        "steps_per_s",
+        "losses/approx_kl",
+        "losses/clipfrac",
+        "losses/explained_variance",
+        "gpo/kl_guider_learner",
+        "gpo/alpha",
+        "gpo/mask_frac",
+    ] {
+        assert!(lines[7].get(key).is_some(), "metrics.jsonl lacks {key}");
+    }
+    assert_eq!(lines[7]["env_steps"], 8192);
+    let svg = std::fs::read_to_string(out.join("curves.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("learner") && svg.contains("guider"));
+    // A second run into the same directory is refused rather than overwriting it.
+    let (code, _, err) = gpo(&[
+        "train",
+        "--task",
+        "tigerdoor",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--resume"), "{err}");
+
+    let ckpt = out.join("checkpoint.json");
+    let (code, stdout, err) = gpo(&[
+        "eval",
+        "--checkpoint",
+        ckpt.to_str().unwrap(),
+        "--episodes",
+        "500",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    for key in [
+        "learner_return_mean",
+        "learner_return_std",
+        "guider_return_mean",
+        "episodes",
+    ] {
+        assert!(v.get(key).is_some(), "eval --json lacks {key}: {v}");
+    }
+    assert_eq!(v["episodes"], 500);
+    // The checkpoint is what `gpo export` reads.
+    let (code, _, err) = gpo(&[
+        "export",
+        "--checkpoint",
+        ckpt.to_str().unwrap(),
+        "--out",
+        t.path().join("crate").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn bad_input_exits_2_and_names_it() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("x");
+    let (code, _, err) = gpo(&[
+        "train",
+        "--task",
+        "tigerdor",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("\"tigerdor\"") && err.contains("did you mean \"tigerdoor\""),
+        "{err}"
+    );
+    let (code, _, err) = gpo(&[
+        "train",
+        "--algo",
+        "gpo-clipp",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(err.contains("gpo-clipp"), "{err}");
+    let cfg = t.path().join("c.toml");
+    std::fs::write(&cfg, "learning_rate = 0.1\n").unwrap();
+    let (code, _, err) = gpo(&[
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("c.toml") && err.contains("learning_rate"),
+        "{err}"
+    );
+    let bad = t.path().join("ckpt.json");
+    std::fs::write(
+        &bad,
+        "{\"format\": \"gpo-checkpoint\", \"version\": 1, \"task\": 3}",
+    )
+    .unwrap();
+    let (code, _, err) = gpo(&["eval", "--checkpoint", bad.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(err.contains("ckpt.json"), "{err}");
+    assert!(!out.exists(), "nothing written for bad input");
+}

@@ -1,0 +1,471 @@
+//! The PPO core: epochs over shuffled minibatches, with each algorithm's losses assembled from its [`Spec`].
+//!
+//! Per minibatch of `m` samples, with `A` the GAE advantage normalised over
+//! the minibatch, `β` the stored behaviour log-probability, `μ̂`/`π̂` the
+//! stop-gradient copies:
+//! - guider: PPO `L1` on `μ/β`; GPO-penalty adds `α·KL(μ ‖ π̂)`; GPO-clip
+//!   uses the double clip and the masked `KL(μ ‖ π̂)`;
+//! - learner: `KL(μ̂ ‖ π)` when it imitates, plus `w_rl·L4` with `L4` the
+//!   clipped surrogate on `π/β` (log ratio clamped); ADVISOR weights the two
+//!   per sample by `w` and `1 − w`;
+//! - critic: `vf_coef·½·mean (V − R)²`; entropy bonus on the behaviour policy.
+//!
+//! Gradients flow only where the paper's stop-gradients allow: the BC term
+//! reaches the learner's parameters alone, the backtracking term the
+//! guider's alone (for a shared network both are the same weights, reached
+//! through different inputs).
+
+use nalgebra::DMatrix;
+use rand::seq::SliceRandom;
+use rand::Rng;
+use serde::Serialize;
+
+use super::gae::{self, GaeInput};
+use super::gpo::{backtrack_mask, double_clip_surrogate, AlphaRule};
+use super::ppo::{clipped_surrogate, is_clipped};
+use super::{GuiderLoss, RlWeight, Role, Spec};
+use crate::agent::Agent;
+use crate::config::TrainConfig;
+use crate::optim::Adam;
+use crate::rollout::Rollout;
+
+/// Means over the iteration's minibatches.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct UpdateStats {
+    /// `losses/approx_kl` of the behaviour role: `mean((ρ − 1) − ln ρ)`.
+    pub approx_kl: f64,
+    /// `losses/clipfrac` of the behaviour role.
+    pub clipfrac: f64,
+    /// `losses/explained_variance` of the critic on this iteration's returns.
+    pub explained_variance: f64,
+    /// `losses/value_loss`.
+    pub value_loss: f64,
+    /// `gpo/kl_guider_learner`: mean `KL(μ ‖ π)` (the `d` of the α rule).
+    pub kl: f64,
+    /// `gpo/mask_frac`: fraction of samples backtracked by GPO-clip.
+    pub mask_frac: f64,
+    /// Gradient norm before clipping.
+    pub grad_norm: f64,
+    /// Entropy of the behaviour policy.
+    pub entropy: f64,
+    /// ADVISOR's mean `w`.
+    pub advisor_w: f64,
+}
+
+/// Normalised inputs of every role over all `N` samples (statistics frozen for the iteration).
+struct Inputs {
+    learner: DMatrix<f64>,
+    guider: Option<DMatrix<f64>>,
+    critic: DMatrix<f64>,
+}
+
+impl Inputs {
+    fn new(agent: &Agent, r: &Rollout) -> Self {
+        Inputs {
+            learner: agent.learner_norm.apply(&agent.learner_input(&r.obs)),
+            guider: agent
+                .guider_parts()
+                .map(|(_, n)| n.apply(&agent.guider_input(&r.obs, &r.state))),
+            critic: agent
+                .critic_norm
+                .apply(&agent.critic_input(&r.obs, &r.state)),
+        }
+    }
+}
+
+/// Runs `cfg.epochs` passes over `r`; updates `alpha` after each epoch for
+/// the GPO-penalty family. Returns the stats of the last epoch.
+pub fn update<R: Rng + ?Sized>(
+    agent: &mut Agent,
+    adam: &mut Adam,
+    cfg: &TrainConfig,
+    r: &Rollout,
+    alpha: &mut f64,
+    rng: &mut R,
+) -> UpdateStats {
+    let spec = cfg.algo.spec();
+    let (adv, ret) = gae::gae(
+        GaeInput {
+            rewards: &r.rewards,
+            values: &r.values,
+            next_values: &r.next_values,
+            terminated: &r.terminated,
+            truncated: &r.truncated,
+        },
+        cfg.gamma,
+        cfg.gae_lambda,
+    );
+    let adv = r.flatten(&adv);
+    let ret = r.flatten(&ret);
+    let values = r.flatten(&r.values);
+    let inputs = Inputs::new(agent, r);
+    let n = adv.len();
+    let mb = n / cfg.minibatches;
+    let rule = AlphaRule {
+        target: cfg.kl_target,
+        k: cfg.kl_factor,
+        start: cfg.alpha_start,
+        cap: cfg.alpha_cap,
+    };
+    let mut order: Vec<usize> = (0..n).collect();
+    let mut stats = UpdateStats::default();
+    for _ in 0..cfg.epochs {
+        order.shuffle(rng);
+        let mut epoch = UpdateStats::default();
+        for k in 0..cfg.minibatches {
+            let idx = &order[k * mb..(k + 1) * mb];
+            let mut s = gradients(agent, cfg, &spec, r, &inputs, &adv, &ret, idx, *alpha);
+            let mut params = agent.params_mut();
+            s.grad_norm = Adam::clip_grad_norm(&mut params, cfg.max_grad_norm);
+            adam.step(&mut params);
+            epoch.approx_kl += s.approx_kl;
+            epoch.clipfrac += s.clipfrac;
+            epoch.value_loss += s.value_loss;
+            epoch.kl += s.kl;
+            epoch.mask_frac += s.mask_frac;
+            epoch.grad_norm += s.grad_norm;
+            epoch.entropy += s.entropy;
+            epoch.advisor_w += s.advisor_w;
+        }
+        let m = cfg.minibatches as f64;
+        for v in [
+            &mut epoch.approx_kl,
+            &mut epoch.clipfrac,
+            &mut epoch.value_loss,
+            &mut epoch.kl,
+            &mut epoch.mask_frac,
+            &mut epoch.grad_norm,
+            &mut epoch.entropy,
+            &mut epoch.advisor_w,
+        ] {
+            *v /= m;
+        }
+        if spec.guider == GuiderLoss::Penalty {
+            *alpha = rule.update(*alpha, epoch.kl);
+        }
+        stats = epoch;
+    }
+    let var = |v: &[f64]| {
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64
+    };
+    let resid: Vec<f64> = ret.iter().zip(&values).map(|(r, v)| r - v).collect();
+    let vr = var(&ret);
+    stats.explained_variance = if vr > 0.0 {
+        1.0 - var(&resid) / vr
+    } else {
+        0.0
+    };
+    stats
+}
+
+/// Zeroes the agent's gradients and accumulates the minibatch loss's.
+#[allow(clippy::too_many_arguments)]
+fn gradients(
+    agent: &mut Agent,
+    cfg: &TrainConfig,
+    spec: &Spec,
+    r: &Rollout,
+    inputs: &Inputs,
+    adv_all: &[f64],
+    ret_all: &[f64],
+    idx: &[usize],
+    alpha: f64,
+) -> UpdateStats {
+    let m = idx.len();
+    let inv_m = 1.0 / m as f64;
+    let dist = agent.dist;
+    let x = r.actions.select_columns(idx.iter());
+    let logp_b: Vec<f64> = idx.iter().map(|&i| r.logp_behaviour[i]).collect();
+    let mut adv: Vec<f64> = idx.iter().map(|&i| adv_all[i]).collect();
+    gae::normalize(&mut adv);
+    let ret: Vec<f64> = idx.iter().map(|&i| ret_all[i]).collect();
+
+    agent.zero_grad();
+    let mut st = UpdateStats::default();
+
+    // Learner.
+    let lx = inputs.learner.select_columns(idx.iter());
+    let (p_pi, cache_pi) = agent.learner.forward(&lx);
+    let logp_pi = dist.log_prob(&p_pi, &x);
+    let mut d_pi = DMatrix::zeros(p_pi.nrows(), m);
+
+    // Guider (a second pass of the shared network, or the separate one).
+    let guider = inputs.guider.as_ref().map(|gx_all| {
+        let gx = gx_all.select_columns(idx.iter());
+        let (p, c) = if agent.shared {
+            agent.learner.forward(&gx)
+        } else {
+            agent.guider_forward(&gx)
+        };
+        (p, c)
+    });
+
+    // ADVISOR's auxiliary imitation policy and weights w = exp(−α·KL(μ̂ ‖ π_aux)).
+    let mut w_bc = vec![1.0; m];
+    if let (Some(aux), Some((p_mu, _))) = (agent.aux.as_mut(), guider.as_ref()) {
+        let (p_aux, cache_aux) = aux.forward(&lx);
+        let kl_aux = dist.kl(p_mu, &p_aux);
+        let (_, g_aux) = dist.kl_grad(p_mu, &p_aux, &vec![inv_m; m]);
+        aux.backward(&cache_aux, &g_aux);
+        w_bc = kl_aux
+            .iter()
+            .map(|k| (-cfg.advisor_alpha * k).exp())
+            .collect();
+        st.advisor_w = w_bc.iter().sum::<f64>() * inv_m;
+    }
+
+    let mut d_mu = guider.as_ref().map(|(p, _)| DMatrix::zeros(p.nrows(), m));
+    if let (Some((p_mu, _)), Some(d_mu)) = (guider.as_ref(), d_mu.as_mut()) {
+        let logp_mu = dist.log_prob(p_mu, &x);
+        let kl = dist.kl(p_mu, &p_pi);
+        st.kl = kl.iter().sum::<f64>() * inv_m;
+        // Learner BC: ∂/∂π of KL(μ̂ ‖ π), μ held fixed.
+        if spec.learner_bc {
+            let w: Vec<f64> = w_bc.iter().map(|w| w * inv_m).collect();
+            let (_, g_q) = dist.kl_grad(p_mu, &p_pi, &w);
+            d_pi += g_q;
+        }
+        // Guider RL term.
+        let mut dlogp_mu = vec![0.0; m];
+        let mut kl_w = vec![0.0; m];
+        for b in 0..m {
+            let g = match spec.guider {
+                GuiderLoss::DoubleClip => {
+                    let masked = backtrack_mask(logp_mu[b], logp_pi[b], cfg.inner_clip);
+                    kl_w[b] = f64::from(u8::from(masked)) * inv_m;
+                    st.mask_frac += f64::from(u8::from(masked)) * inv_m;
+                    double_clip_surrogate(
+                        logp_mu[b],
+                        logp_pi[b],
+                        logp_b[b],
+                        adv[b],
+                        cfg.inner_clip,
+                        cfg.clip_eps,
+                        cfg.halt,
+                    )
+                    .1
+                }
+                GuiderLoss::Penalty => {
+                    kl_w[b] = alpha * inv_m;
+                    clipped_surrogate(logp_mu[b], logp_b[b], adv[b], cfg.clip_eps, f64::INFINITY).1
+                }
+                GuiderLoss::Ppo => {
+                    clipped_surrogate(logp_mu[b], logp_b[b], adv[b], cfg.clip_eps, f64::INFINITY).1
+                }
+                GuiderLoss::None => 0.0,
+            };
+            dlogp_mu[b] = -g * inv_m;
+        }
+        *d_mu += dist.log_prob_grad(p_mu, &x, &dlogp_mu);
+        // Backtracking: ∂/∂μ of KL(μ ‖ π̂), π held fixed.
+        if kl_w.iter().any(|w| *w != 0.0) {
+            let (g_p, _) = dist.kl_grad(p_mu, &p_pi, &kl_w);
+            *d_mu += g_p;
+        }
+        if spec.behaviour == Role::Guider {
+            behaviour_stats(&mut st, &logp_mu, &logp_b, cfg.clip_eps);
+        }
+    }
+
+    // Learner RL term on the behaviour data.
+    let rl_w: Vec<f64> = match spec.learner_rl {
+        RlWeight::Zero => vec![0.0; m],
+        RlWeight::One => vec![1.0; m],
+        RlWeight::Alpha => vec![alpha; m],
+        RlWeight::Fixed => vec![cfg.rl_coef; m],
+        RlWeight::Advisor => w_bc.iter().map(|w| 1.0 - w).collect(),
+    };
+    if rl_w.iter().any(|w| *w != 0.0) {
+        let dlogp: Vec<f64> = (0..m)
+            .map(|b| {
+                -rl_w[b]
+                    * clipped_surrogate(
+                        logp_pi[b],
+                        logp_b[b],
+                        adv[b],
+                        cfg.clip_eps,
+                        cfg.max_log_ratio,
+                    )
+                    .1
+                    * inv_m
+            })
+            .collect();
+        d_pi += dist.log_prob_grad(&p_pi, &x, &dlogp);
+    }
+    if spec.behaviour == Role::Learner {
+        behaviour_stats(&mut st, &logp_pi, &logp_b, cfg.clip_eps);
+    }
+
+    // Entropy bonus on the behaviour policy.
+    let behaviour_p = match (spec.behaviour, guider.as_ref()) {
+        (Role::Guider, Some((p, _))) => p,
+        _ => &p_pi,
+    };
+    st.entropy = dist.entropy(behaviour_p).iter().sum::<f64>() * inv_m;
+    if cfg.ent_coef != 0.0 {
+        let g = dist.entropy_grad(behaviour_p, &vec![-cfg.ent_coef * inv_m; m]);
+        match (spec.behaviour, d_mu.as_mut()) {
+            (Role::Guider, Some(d)) => *d += g,
+            _ => d_pi += g,
+        }
+    }
+
+    // Critic.
+    let cx = inputs.critic.select_columns(idx.iter());
+    let (v, cache_v) = agent.critic.forward(&cx);
+    let dv = DMatrix::from_fn(1, m, |_, b| cfg.vf_coef * (v[b] - ret[b]) * inv_m);
+    st.value_loss = (0..m).map(|b| 0.5 * (v[b] - ret[b]).powi(2)).sum::<f64>() * inv_m;
+    agent.critic.backward(&cache_v, &dv);
+
+    // Backward through the actors.
+    agent.learner.backward(&cache_pi, &d_pi);
+    if let (Some((_, cache_mu)), Some(d_mu)) = (guider.as_ref(), d_mu.as_ref()) {
+        if agent.shared {
+            agent.learner.backward(cache_mu, d_mu);
+        } else if let Some(g) = agent.guider.as_mut() {
+            g.backward(cache_mu, d_mu);
+        }
+    }
+    st
+}
+
+fn behaviour_stats(st: &mut UpdateStats, logp: &[f64], logp_b: &[f64], eps: f64) {
+    let m = logp.len() as f64;
+    st.approx_kl = logp
+        .iter()
+        .zip(logp_b)
+        .map(|(l, b)| ((l - b).exp() - 1.0) - (l - b))
+        .sum::<f64>()
+        / m;
+    st.clipfrac = logp
+        .iter()
+        .zip(logp_b)
+        .filter(|(l, b)| is_clipped(**l, **b, eps))
+        .count() as f64
+        / m;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::Algo;
+    use crate::env;
+    use crate::nets::Param;
+    use crate::rollout::collect;
+    use rand::SeedableRng;
+
+    fn setup(algo: Algo) -> (Agent, TrainConfig, Rollout) {
+        let mut cfg = TrainConfig::defaults("tigerdoor", algo);
+        cfg.num_envs = 4;
+        cfg.unroll = 8;
+        cfg.vf_coef = 0.0;
+        let mut env = env::make("tigerdoor", cfg.num_envs, 1).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let spec = env.spec().clone();
+        let mut agent = Agent::new(&spec, &cfg, &mut rng);
+        // Perturb the learner so that μ ≠ π and the KL terms have gradients.
+        for p in agent.learner.params_mut() {
+            p.value = p.value.map(|v| v + rng.gen_range(-0.5..0.5));
+        }
+        let mut running = vec![0.0; cfg.num_envs];
+        let r = collect(
+            &agent,
+            env.as_mut(),
+            Role::Guider,
+            cfg.unroll,
+            &mut rng,
+            &mut running,
+        );
+        (agent, cfg, r)
+    }
+
+    fn norm(ps: Vec<&mut Param>) -> f64 {
+        ps.iter()
+            .map(|p| p.grad.iter().map(|g| g * g).sum::<f64>())
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    #[test]
+    fn bc_gradient_reaches_the_learner_only() {
+        let (mut agent, cfg, r) = setup(Algo::PpoBc);
+        let spec = Spec {
+            behaviour: Role::Guider,
+            privileged_critic: true,
+            guider: GuiderLoss::None,
+            learner_bc: true,
+            learner_rl: RlWeight::Zero,
+        };
+        let n = r.steps * r.envs;
+        let zeros = vec![0.0; n];
+        let idx: Vec<usize> = (0..n).collect();
+        let inputs = Inputs::new(&agent, &r);
+        gradients(
+            &mut agent, &cfg, &spec, &r, &inputs, &zeros, &zeros, &idx, 0.0,
+        );
+        assert!(norm(agent.learner.params_mut()) > 1e-6);
+        assert_eq!(norm(agent.guider.as_mut().unwrap().params_mut()), 0.0);
+    }
+
+    #[test]
+    fn backtracking_gradient_reaches_the_guider_only() {
+        let (mut agent, cfg, r) = setup(Algo::GpoPenalty);
+        // Zero advantages silence the PPO terms; α = 1 leaves only KL(μ ‖ π̂).
+        let spec = Spec {
+            behaviour: Role::Guider,
+            privileged_critic: true,
+            guider: GuiderLoss::Penalty,
+            learner_bc: false,
+            learner_rl: RlWeight::Zero,
+        };
+        let n = r.steps * r.envs;
+        let zeros = vec![0.0; n];
+        let idx: Vec<usize> = (0..n).collect();
+        let inputs = Inputs::new(&agent, &r);
+        gradients(
+            &mut agent, &cfg, &spec, &r, &inputs, &zeros, &zeros, &idx, 1.0,
+        );
+        assert!(norm(agent.guider.as_mut().unwrap().params_mut()) > 1e-6);
+        assert_eq!(norm(agent.learner.params_mut()), 0.0);
+    }
+
+    #[test]
+    fn bc_gradient_matches_finite_differences_of_the_kl() {
+        // The analytic learner gradient of mean KL(μ̂ ‖ π) equals central differences.
+        let (mut agent, cfg, r) = setup(Algo::PpoBc);
+        let spec = Spec {
+            behaviour: Role::Guider,
+            privileged_critic: true,
+            guider: GuiderLoss::None,
+            learner_bc: true,
+            learner_rl: RlWeight::Zero,
+        };
+        let n = r.steps * r.envs;
+        let zeros = vec![0.0; n];
+        let idx: Vec<usize> = (0..n).collect();
+        let inputs = Inputs::new(&agent, &r);
+        gradients(
+            &mut agent, &cfg, &spec, &r, &inputs, &zeros, &zeros, &idx, 0.0,
+        );
+        let analytic = agent.learner.net.weights[0].grad[(0, 0)];
+        let loss = |a: &Agent| {
+            let p_mu = a
+                .guider
+                .as_ref()
+                .unwrap()
+                .predict(inputs.guider.as_ref().unwrap());
+            let p_pi = a.learner.predict(&inputs.learner);
+            a.dist.kl(&p_mu, &p_pi).iter().sum::<f64>() / n as f64
+        };
+        let h = 1e-6;
+        let (mut plus, mut minus) = (agent.clone(), agent.clone());
+        plus.learner.net.weights[0].value[(0, 0)] += h;
+        minus.learner.net.weights[0].value[(0, 0)] -= h;
+        let fd = (loss(&plus) - loss(&minus)) / (2.0 * h);
+        assert!(
+            (fd - analytic).abs() < 1e-6 * (1.0 + fd.abs()),
+            "{fd} vs {analytic}"
+        );
+    }
+}

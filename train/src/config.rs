@@ -1,0 +1,248 @@
+//! Training configuration: every hyperparameter a documented field, with per-task defaults and TOML overrides.
+
+use serde::{Deserialize, Serialize};
+
+use crate::algo::gpo::{Halt, InnerClip};
+use crate::algo::Algo;
+use crate::TrainError;
+
+/// Everything that determines a training run (with the seed, bit for bit).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Task name (`gpo tasks`).
+    pub task: String,
+    /// Algorithm (`gpo algos`).
+    pub algo: Algo,
+    /// Seed of every random stream (networks, sampling, environments).
+    pub seed: u64,
+    /// Environment steps to train for (rounded up to whole iterations).
+    pub total_steps: u64,
+    /// Parallel environments `B`.
+    pub num_envs: usize,
+    /// Steps per environment per iteration `T` (an iteration is `T·B` steps).
+    pub unroll: usize,
+    /// Passes over each iteration's data.
+    pub epochs: usize,
+    /// Minibatches per pass.
+    pub minibatches: usize,
+    /// Adam step size (one Adam over all parameters).
+    pub lr: f64,
+    /// Discount γ.
+    pub gamma: f64,
+    /// GAE λ.
+    pub gae_lambda: f64,
+    /// PPO clip ε (outer clip of GPO-clip).
+    pub clip_eps: f64,
+    /// Entropy bonus on the behaviour policy.
+    pub ent_coef: f64,
+    /// Value loss weight: loss `vf_coef·½·mean (V − R)²` (0.5 gives the authors' 0.25·MSE).
+    pub vf_coef: f64,
+    /// Global gradient-norm clip.
+    pub max_grad_norm: f64,
+    /// Hidden layer widths of every network.
+    pub hidden: Vec<usize>,
+    /// Hidden activation: relu, leaky_relu, tanh, sigmoid, silu, elu.
+    pub activation: String,
+    /// One policy network for both roles (input `[s, o, 1]` / `[0, o, 0]`) instead of two.
+    pub shared: bool,
+    /// Continuous head: `tanh_gaussian` (state-dependent std) or `gaussian` (state-independent log-std).
+    pub head: String,
+    /// Normalise network inputs with running statistics.
+    pub normalize_obs: bool,
+    /// Symmetric clip after normalising (none: the export folds the normaliser away).
+    pub norm_clip: Option<f64>,
+    /// Variance floor of the normaliser.
+    pub norm_eps: f64,
+    /// KL target `d_targ` of GPO-penalty's adaptive α.
+    pub kl_target: f64,
+    /// Factor `k` of the α rule.
+    pub kl_factor: f64,
+    /// α after it has decayed to nothing and the KL is above target.
+    pub alpha_start: f64,
+    /// Upper limit of α.
+    pub alpha_cap: f64,
+    /// GPO-clip's inner band on `μ/π̂`: `{ delta = 0.3 }` or `{ ratio = 1.1 }`.
+    pub inner_clip: InnerClip,
+    /// GPO-clip's halt: `formula` (the paper's equation, the authors' code) or
+    /// `strict` (the halting conditions as the paper states them; see `algo::gpo::Halt`).
+    pub halt: Halt,
+    /// GPO-clip's fixed weight of the learner's RL term.
+    pub rl_coef: f64,
+    /// ADVISOR's α in `w = exp(−α·KL(μ ‖ π_aux))`.
+    pub advisor_alpha: f64,
+    /// Clamp of the learner's log ratio to the behaviour policy before `exp`.
+    pub max_log_ratio: f64,
+    /// Evaluate learner and guider every this many iterations (0: never).
+    pub eval_every: u64,
+    /// Episodes per evaluation.
+    pub eval_episodes: usize,
+}
+
+impl TrainConfig {
+    /// Defaults for `task` and `algo`. The didactic tasks use the paper's
+    /// TigerDoor table (γ 0.99, λ 1, ε 0.2, no entropy bonus, value weight
+    /// 1, grad norm 0.5, d_targ 0.001, clip ρ 1.1, α 1, 8 minibatches, one
+    /// network shared by guider and learner), scaled to this machine: 16 envs
+    /// × 64 steps instead of 64 × 1024, 10 epochs instead of 30, 2·10⁵ steps
+    /// instead of 2·10⁶, and lr 1e-3 instead of 5e-5 to fit that budget (2e-3 made PPO-asym and
+    /// A2D collapse on some TigerDoor seeds).
+    pub fn defaults(task: &str, algo: Algo) -> Self {
+        TrainConfig {
+            task: task.to_owned(),
+            algo,
+            seed: 0,
+            total_steps: 200_000,
+            num_envs: 16,
+            unroll: 64,
+            epochs: 10,
+            minibatches: 8,
+            lr: 1e-3,
+            gamma: 0.99,
+            gae_lambda: 1.0,
+            clip_eps: 0.2,
+            ent_coef: 0.0,
+            vf_coef: 1.0,
+            max_grad_norm: 0.5,
+            hidden: vec![64, 64],
+            activation: "leaky_relu".into(),
+            shared: true,
+            head: "tanh_gaussian".into(),
+            normalize_obs: true,
+            norm_clip: None,
+            norm_eps: 1e-6,
+            kl_target: 0.001,
+            kl_factor: 1.2,
+            alpha_start: 0.1,
+            alpha_cap: 10.0,
+            inner_clip: InnerClip::Ratio(1.1),
+            halt: Halt::Formula,
+            rl_coef: 1.0,
+            advisor_alpha: 10.0,
+            max_log_ratio: 10.0,
+            eval_every: 5,
+            eval_episodes: 200,
+        }
+    }
+
+    /// `base` with the keys of a TOML document replacing its fields; an
+    /// unknown key or a wrongly typed value is an error that names it.
+    pub fn with_toml(
+        base: &TrainConfig,
+        text: &str,
+        path: &str,
+    ) -> Result<TrainConfig, TrainError> {
+        let err = |message: String| TrainError::Config {
+            path: path.to_owned(),
+            message,
+        };
+        let overrides: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| err(e.to_string()))?;
+        let mut merged = toml::Table::try_from(base).map_err(|e| err(e.to_string()))?;
+        for (k, v) in overrides {
+            merged.insert(k, v);
+        }
+        let cfg: TrainConfig = toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e: toml::de::Error| err(e.to_string()))?;
+        cfg.validate().map_err(err)?;
+        Ok(cfg)
+    }
+
+    /// Range checks that serde cannot express.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("num_envs", self.num_envs),
+            ("unroll", self.unroll),
+            ("epochs", self.epochs),
+            ("minibatches", self.minibatches),
+        ];
+        for (name, v) in positive {
+            if v == 0 {
+                return Err(format!("{name} must be at least 1, got 0"));
+            }
+        }
+        if self.minibatches > self.num_envs * self.unroll {
+            return Err(format!(
+                "minibatches = {} exceeds the {} samples of an iteration",
+                self.minibatches,
+                self.num_envs * self.unroll
+            ));
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return Err(format!("lr must be positive, got {}", self.lr));
+        }
+        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
+            return Err(format!(
+                "gamma and gae_lambda must be in [0, 1], got {} and {}",
+                self.gamma, self.gae_lambda
+            ));
+        }
+        if crate::nets::Act::parse(&self.activation).is_none() {
+            return Err(format!(
+                "activation {:?} is not one of relu, leaky_relu, tanh, sigmoid, silu, elu",
+                self.activation
+            ));
+        }
+        if self.head != "tanh_gaussian" && self.head != "gaussian" {
+            return Err(format!(
+                "head {:?} is not tanh_gaussian or gaussian",
+                self.head
+            ));
+        }
+        match self.inner_clip {
+            InnerClip::Delta(d) if !(0.0 < d && d < 1.0) => {
+                return Err(format!("inner_clip.delta must be in (0, 1), got {d}"))
+            }
+            InnerClip::Ratio(r) if r <= 1.0 => {
+                return Err(format!("inner_clip.ratio must exceed 1, got {r}"))
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Environment steps per iteration.
+    pub fn batch(&self) -> usize {
+        self.num_envs * self.unroll
+    }
+
+    /// Iterations needed to reach `total_steps`.
+    pub fn iterations(&self) -> u64 {
+        self.total_steps.div_ceil(self.batch() as u64)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn toml_overrides_and_rejects_unknown_keys() {
+        let base = TrainConfig::defaults("tigerdoor", Algo::GpoClip);
+        let c = TrainConfig::with_toml(
+            &base,
+            "lr = 0.01\nhidden = [8]\ninner_clip = { delta = 0.3 }",
+            "c.toml",
+        )
+        .unwrap();
+        assert_eq!(
+            (c.lr, c.hidden.clone(), c.inner_clip),
+            (0.01, vec![8], InnerClip::Delta(0.3))
+        );
+        assert_eq!(c.gamma, base.gamma);
+        let e = TrainConfig::with_toml(&base, "learning_rate = 0.01", "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("c.toml") && e.contains("learning_rate"), "{e}");
+        let e = TrainConfig::with_toml(&base, "epochs = 0", "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("epochs"), "{e}");
+        let e = TrainConfig::with_toml(&base, "lr = \"fast\"", "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("lr") || e.contains("invalid type"), "{e}");
+    }
+}

@@ -1,0 +1,138 @@
+//! Collecting `T` steps from `B` environments with the behaviour policy.
+//!
+//! Samples are flattened time-major: sample `n = t·B + b` is env `b` at
+//! step `t`. `[T, B]` matrices hold per-step scalars (row = time).
+
+use nalgebra::DMatrix;
+use rand::Rng;
+
+use crate::agent::Agent;
+use crate::algo::Role;
+use crate::env::VecEnv;
+
+/// One iteration's data.
+#[derive(Debug, Clone)]
+pub struct Rollout {
+    /// Steps per env `T`.
+    pub steps: usize,
+    /// Envs `B`.
+    pub envs: usize,
+    /// Raw learner observations `[O, N]`.
+    pub obs: DMatrix<f64>,
+    /// Raw privileged states `[S, N]`.
+    pub state: DMatrix<f64>,
+    /// Stored actions `[A, N]` (pre-squash sample or index).
+    pub actions: DMatrix<f64>,
+    /// `log β(a|·)` at collection time, `[N]`.
+    pub logp_behaviour: Vec<f64>,
+    /// `[T, B]`.
+    pub rewards: DMatrix<f64>,
+    /// `V(s_t)`, `[T, B]`.
+    pub values: DMatrix<f64>,
+    /// `V` after step `t` (see `algo::gae`), `[T, B]`.
+    pub next_values: DMatrix<f64>,
+    /// `[T, B]`, 1 where the episode ended.
+    pub terminated: DMatrix<f64>,
+    /// `[T, B]`, 1 where the episode was cut.
+    pub truncated: DMatrix<f64>,
+    /// Undiscounted returns of the behaviour policy's episodes that ended during this rollout.
+    pub episode_returns: Vec<f64>,
+}
+
+/// Runs the behaviour policy for `steps` steps of every env. `running` holds
+/// each env's return so far (carried across iterations, checkpointed).
+pub fn collect<R: Rng + ?Sized>(
+    agent: &Agent,
+    env: &mut dyn VecEnv,
+    behaviour: Role,
+    steps: usize,
+    rng: &mut R,
+    running: &mut [f64],
+) -> Rollout {
+    let spec = env.spec().clone();
+    let b = env.num_envs();
+    let n = steps * b;
+    let ad = agent.dist.action_dim();
+    let mut r = Rollout {
+        steps,
+        envs: b,
+        obs: DMatrix::zeros(spec.obs_dim, n),
+        state: DMatrix::zeros(spec.state_dim, n),
+        actions: DMatrix::zeros(ad, n),
+        logp_behaviour: vec![0.0; n],
+        rewards: DMatrix::zeros(steps, b),
+        values: DMatrix::zeros(steps, b),
+        next_values: DMatrix::zeros(steps, b),
+        terminated: DMatrix::zeros(steps, b),
+        truncated: DMatrix::zeros(steps, b),
+        episode_returns: vec![],
+    };
+    // Values of truncated final states, filled in per step.
+    let mut final_values: Vec<(usize, usize, f64)> = vec![];
+    for t in 0..steps {
+        let (o, s) = env.observe();
+        let p = agent
+            .params_of(behaviour, &o, &s)
+            .unwrap_or_else(|| DMatrix::zeros(agent.dist.param_dim(), b));
+        let mut x = DMatrix::zeros(ad, b);
+        for j in 0..b {
+            let a = agent.dist.sample(&p, j, rng);
+            x.column_mut(j).copy_from_slice(&a);
+        }
+        let logp = agent.dist.log_prob(&p, &x);
+        let v = agent.value(&o, &s);
+        let step = env.step(&agent.env_actions(&x, &spec.action));
+        let base = t * b;
+        r.obs.columns_mut(base, b).copy_from(&o);
+        r.state.columns_mut(base, b).copy_from(&s);
+        r.actions.columns_mut(base, b).copy_from(&x);
+        r.logp_behaviour[base..base + b].copy_from_slice(&logp);
+        let truncated: Vec<usize> = (0..b).filter(|&j| step.truncated[j]).collect();
+        if !truncated.is_empty() {
+            let fo = step.final_obs.select_columns(truncated.iter());
+            let fs = step.final_state.select_columns(truncated.iter());
+            for (k, fv) in truncated.iter().zip(agent.value(&fo, &fs)) {
+                final_values.push((t, *k, fv));
+            }
+        }
+        for j in 0..b {
+            r.rewards[(t, j)] = step.reward[j];
+            r.values[(t, j)] = v[j];
+            r.terminated[(t, j)] = f64::from(u8::from(step.terminated[j]));
+            r.truncated[(t, j)] = f64::from(u8::from(step.truncated[j]));
+            running[j] += step.reward[j];
+            if step.terminated[j] || step.truncated[j] {
+                r.episode_returns.push(running[j]);
+                running[j] = 0.0;
+            }
+        }
+    }
+    let (o, s) = env.observe();
+    let bootstrap = agent.value(&o, &s);
+    for t in 0..steps {
+        for (j, boot) in bootstrap.iter().enumerate() {
+            r.next_values[(t, j)] = if t + 1 < steps {
+                r.values[(t + 1, j)]
+            } else {
+                *boot
+            };
+        }
+    }
+    for (t, j, v) in final_values {
+        r.next_values[(t, j)] = v;
+    }
+    r
+}
+
+impl Rollout {
+    /// A `[T, B]` matrix flattened to sample order (`n = t·B + b`).
+    pub fn flatten(&self, m: &DMatrix<f64>) -> Vec<f64> {
+        let mut out = Vec::with_capacity(self.steps * self.envs);
+        for t in 0..self.steps {
+            for j in 0..self.envs {
+                out.push(m[(t, j)]);
+            }
+        }
+        out
+    }
+}

@@ -1,0 +1,253 @@
+//! The training loop: collect with the behaviour policy, update, refit normalisers, evaluate.
+
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::{json, Value};
+
+use crate::agent::Agent;
+use crate::algo::update::{update, UpdateStats};
+use crate::algo::Role;
+use crate::checkpoint::{Checkpoint, TrainState};
+use crate::config::TrainConfig;
+use crate::env::{self, EnvSpec, VecEnv};
+use crate::eval::evaluate;
+use crate::optim::Adam;
+use crate::{Result, TrainError};
+use gpo_export::checkpoint::{CHECKPOINT_FORMAT, CHECKPOINT_VERSION};
+
+/// One iteration's figures (a line of `metrics.jsonl`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Metrics {
+    /// Iterations completed.
+    pub iteration: u64,
+    /// Environment steps so far.
+    pub env_steps: u64,
+    /// Latest learner return (evaluated, or from its own rollouts when it acts).
+    pub learner_return: Option<f64>,
+    /// Latest guider return.
+    pub guider_return: Option<f64>,
+    /// GPO-penalty's α after this iteration.
+    pub alpha: f64,
+    /// Environment steps per second of wall time, learning included.
+    pub steps_per_s: f64,
+    /// Loss statistics.
+    pub stats: UpdateStats,
+}
+
+impl Metrics {
+    /// The fixed metric names of `metrics.jsonl`.
+    pub fn to_json(&self) -> Value {
+        json!({
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "learner_return": self.learner_return,
+            "guider_return": self.guider_return,
+            "kl": self.stats.kl,
+            "alpha": self.alpha,
+            "steps_per_s": self.steps_per_s,
+            "losses/approx_kl": self.stats.approx_kl,
+            "losses/clipfrac": self.stats.clipfrac,
+            "losses/explained_variance": self.stats.explained_variance,
+            "losses/value_loss": self.stats.value_loss,
+            "losses/entropy": self.stats.entropy,
+            "losses/grad_norm": self.stats.grad_norm,
+            "gpo/kl_guider_learner": self.stats.kl,
+            "gpo/alpha": self.alpha,
+            "gpo/mask_frac": self.stats.mask_frac,
+            "advisor/w": self.stats.advisor_w,
+        })
+    }
+}
+
+/// A training run in progress.
+pub struct Trainer {
+    /// The configuration.
+    pub cfg: TrainConfig,
+    /// The task.
+    pub spec: EnvSpec,
+    /// Networks and normalisers.
+    pub agent: Agent,
+    /// Optimiser.
+    pub adam: Adam,
+    rng: ChaCha8Rng,
+    env: Box<dyn VecEnv>,
+    alpha: f64,
+    /// Iterations completed.
+    pub iteration: u64,
+    running: Vec<f64>,
+    learner_return: Option<f64>,
+    guider_return: Option<f64>,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer")
+            .field("cfg", &self.cfg)
+            .field("iteration", &self.iteration)
+            .finish_non_exhaustive()
+    }
+}
+
+fn make_env(cfg: &TrainConfig) -> Result<Box<dyn VecEnv>> {
+    env::make(&cfg.task, cfg.num_envs, cfg.seed).ok_or_else(|| TrainError::UnknownTask {
+        name: cfg.task.clone(),
+        suggestion: env::suggest(&cfg.task),
+    })
+}
+
+impl Trainer {
+    /// A fresh run.
+    pub fn new(cfg: TrainConfig) -> Result<Self> {
+        cfg.validate().map_err(|message| TrainError::Config {
+            path: "configuration".into(),
+            message,
+        })?;
+        let env = make_env(&cfg)?;
+        let spec = env.spec().clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let agent = Agent::new(&spec, &cfg, &mut rng);
+        Ok(Trainer {
+            adam: Adam::new(cfg.lr),
+            running: vec![0.0; cfg.num_envs],
+            cfg,
+            spec,
+            agent,
+            rng,
+            env,
+            alpha: 0.0,
+            iteration: 0,
+            learner_return: None,
+            guider_return: None,
+        })
+    }
+
+    /// Continues a run from its checkpoint, bit-exactly.
+    pub fn resume(ckpt: Checkpoint, path: &str) -> Result<Self> {
+        let cfg = ckpt.config;
+        let mut env = make_env(&cfg)?;
+        env.load_state(&ckpt.state.env)
+            .map_err(|e| TrainError::Checkpoint {
+                path: path.to_owned(),
+                message: format!("state.env: {e}"),
+            })?;
+        let spec = env.spec().clone();
+        if spec.task_info() != ckpt.task {
+            return Err(TrainError::Checkpoint {
+                path: path.to_owned(),
+                message: format!(
+                    "task {:?} does not match this build's {:?}",
+                    ckpt.task,
+                    spec.task_info()
+                ),
+            });
+        }
+        Ok(Trainer {
+            cfg,
+            spec,
+            agent: ckpt.state.agent,
+            adam: ckpt.state.adam,
+            rng: ckpt.state.rng,
+            env,
+            alpha: ckpt.state.alpha,
+            iteration: ckpt.state.iteration,
+            running: ckpt.state.running_returns,
+            learner_return: ckpt.state.learner_return,
+            guider_return: ckpt.state.guider_return,
+        })
+    }
+
+    /// Environment steps so far.
+    pub fn env_steps(&self) -> u64 {
+        self.iteration * self.cfg.batch() as u64
+    }
+
+    /// Whether `total_steps` is reached.
+    pub fn done(&self) -> bool {
+        self.iteration >= self.cfg.iterations()
+    }
+
+    /// One iteration: rollout, update, normaliser refit, evaluation.
+    pub fn step(&mut self) -> Metrics {
+        let start = Instant::now();
+        let spec = self.cfg.algo.spec();
+        let rollout = crate::rollout::collect(
+            &self.agent,
+            self.env.as_mut(),
+            spec.behaviour,
+            self.cfg.unroll,
+            &mut self.rng,
+            &mut self.running,
+        );
+        let stats = update(
+            &mut self.agent,
+            &mut self.adam,
+            &self.cfg,
+            &rollout,
+            &mut self.alpha,
+            &mut self.rng,
+        );
+        self.agent.update_normalizers(&rollout.obs, &rollout.state);
+        self.iteration += 1;
+        let behaviour_mean = (!rollout.episode_returns.is_empty()).then(|| {
+            rollout.episode_returns.iter().sum::<f64>() / rollout.episode_returns.len() as f64
+        });
+        let eval_now =
+            self.cfg.eval_every > 0 && (self.iteration % self.cfg.eval_every == 0 || self.done());
+        if eval_now {
+            let seed = self.cfg.seed.wrapping_add(self.iteration);
+            let e = self.cfg.eval_episodes;
+            self.learner_return =
+                evaluate(&self.agent, &self.cfg.task, Role::Learner, e, seed, false)
+                    .map(|r| r.mean);
+            self.guider_return =
+                evaluate(&self.agent, &self.cfg.task, Role::Guider, e, seed, false).map(|r| r.mean);
+        } else {
+            match spec.behaviour {
+                Role::Learner if behaviour_mean.is_some() => self.learner_return = behaviour_mean,
+                Role::Guider if behaviour_mean.is_some() => self.guider_return = behaviour_mean,
+                _ => {}
+            }
+        }
+        let secs = start.elapsed().as_secs_f64();
+        Metrics {
+            iteration: self.iteration,
+            env_steps: self.env_steps(),
+            learner_return: self.learner_return,
+            guider_return: self.guider_return,
+            alpha: self.alpha,
+            steps_per_s: if secs > 0.0 {
+                self.cfg.batch() as f64 / secs
+            } else {
+                0.0
+            },
+            stats,
+        }
+    }
+
+    /// The checkpoint of the current state.
+    pub fn checkpoint(&self) -> Checkpoint {
+        Checkpoint {
+            format: CHECKPOINT_FORMAT.into(),
+            version: CHECKPOINT_VERSION,
+            task: self.spec.task_info(),
+            algo: self.cfg.algo.name().into(),
+            seed: self.cfg.seed,
+            env_steps: self.env_steps(),
+            policy: self.agent.policy_section(),
+            config: self.cfg.clone(),
+            state: TrainState {
+                agent: self.agent.clone(),
+                adam: self.adam.clone(),
+                rng: self.rng.clone(),
+                env: self.env.save_state(),
+                alpha: self.alpha,
+                iteration: self.iteration,
+                running_returns: self.running.clone(),
+                learner_return: self.learner_return,
+                guider_return: self.guider_return,
+            },
+        }
+    }
+}
