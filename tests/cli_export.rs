@@ -3,20 +3,10 @@
 
 mod support;
 
+use support::gpo;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn gpo(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gpo"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()

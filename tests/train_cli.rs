@@ -1,19 +1,9 @@
 //! `gpo train`, `gpo eval`, `gpo tasks`, `gpo algos` behave as DESIGN.md's contract says.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::process::Command;
+mod support;
 
-fn gpo(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gpo"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
+use support::gpo;
 
 #[test]
 fn tasks_and_algos_are_listed_one_per_line() {

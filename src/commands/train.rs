@@ -41,6 +41,9 @@ pub struct TrainArgs {
     /// Continue the run in DIR from its checkpoint (bit-exactly; --steps may raise the total).
     #[arg(long)]
     resume: bool,
+    /// Start a new run even if DIR holds one (its checkpoint and metrics are replaced).
+    #[arg(long, conflicts_with = "resume")]
+    force: bool,
     /// Write the checkpoint every N iterations (and always at the end).
     #[arg(long, default_value_t = 10, value_name = "N")]
     checkpoint_every: u64,
@@ -96,8 +99,8 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         }
         t
     } else {
-        if ckpt_path.exists() {
-            bail!("{}: a run already exists here; pass --resume to continue it or choose another --out", ckpt_path.display());
+        if ckpt_path.exists() && !args.force {
+            bail!("{}: a run already exists here; pass --resume to continue it or choose another --out (or --force to start over)", ckpt_path.display());
         }
         let algo = parse_algo(&args.algo)?;
         if env::make(&args.task, 1, 0).is_none() {

@@ -16,7 +16,7 @@ use crate::agent::Agent;
 use crate::config::TrainConfig;
 use crate::optim::Adam;
 use crate::{Result, TrainError};
-use gpo_export::checkpoint::{PolicySection, TaskInfo, CHECKPOINT_FORMAT, CHECKPOINT_VERSION};
+use gpo_export::checkpoint::{CheckpointView, CHECKPOINT_FORMAT, CHECKPOINT_VERSION};
 
 /// Training state that only `gpo train --resume` reads.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -41,24 +41,14 @@ pub struct TrainState {
     pub guider_return: Option<f64>,
 }
 
-/// The whole checkpoint document.
+/// The whole checkpoint document: the export's view of it (format,
+/// version, task, algorithm, seed, steps and the f32 policy section that
+/// `gpo export` freezes) with the run's configuration and resume state beside it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct Checkpoint {
-    /// [`CHECKPOINT_FORMAT`].
-    pub format: String,
-    /// [`CHECKPOINT_VERSION`].
-    pub version: u64,
-    /// Observation layout and action space.
-    pub task: TaskInfo,
-    /// Algorithm name.
-    pub algo: String,
-    /// Training seed.
-    pub seed: u64,
-    /// Environment steps trained.
-    pub env_steps: u64,
-    /// What `gpo export` freezes (f32 weights).
-    pub policy: PolicySection,
+    /// What `gpo export` reads.
+    #[serde(flatten)]
+    pub view: CheckpointView,
     /// The run's configuration.
     pub config: TrainConfig,
     /// Resume state.

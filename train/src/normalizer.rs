@@ -12,20 +12,14 @@ use serde::{Deserialize, Serialize};
 
 use gpo_export::checkpoint::Normalizer;
 
-/// Per-feature running mean and variance.
+/// Per-feature running mean and variance; the statistics and how they are
+/// applied are the export's [`Normalizer`], so training and `freeze` use one
+/// definition.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunningNorm {
-    /// Per-feature mean.
-    pub mean: Vec<f64>,
-    /// Per-feature population variance.
-    pub var: Vec<f64>,
-    /// Samples seen.
-    pub count: f64,
-    /// Added to the variance before the square root.
-    pub eps: f64,
-    /// Symmetric clip after scaling, or none (then `freeze` folds the
-    /// normaliser into the first layer).
-    pub clip: Option<f64>,
+    /// Mean, population variance, count, eps and clip.
+    #[serde(flatten)]
+    pub stats: Normalizer,
     /// Whether normalisation is applied at all (off: identity, stats unused).
     pub enabled: bool,
 }
@@ -34,63 +28,55 @@ impl RunningNorm {
     /// Mean 0, variance 1 until data arrives.
     pub fn new(dim: usize, eps: f64, clip: Option<f64>, enabled: bool) -> Self {
         RunningNorm {
-            mean: vec![0.0; dim],
-            var: vec![1.0; dim],
-            count: 0.0,
-            eps,
-            clip,
+            stats: Normalizer {
+                mean: vec![0.0; dim],
+                var: vec![1.0; dim],
+                count: 0.0,
+                eps,
+                clip,
+            },
             enabled,
         }
     }
 
-    /// Merges a batch `[dim, N]` into the statistics.
+    /// Merges a batch `[dim, N]` into the statistics (Chan et al.).
     pub fn update(&mut self, x: &DMatrix<f64>) {
         let n = x.ncols() as f64;
         if !self.enabled || n == 0.0 {
             return;
         }
+        let st = &mut self.stats;
         for (j, row) in x.row_iter().enumerate() {
             let bm = row.sum() / n;
             let bv = row.iter().map(|v| (v - bm).powi(2)).sum::<f64>() / n;
-            if self.count == 0.0 {
-                self.mean[j] = bm;
-                self.var[j] = bv;
+            if st.count == 0.0 {
+                st.mean[j] = bm;
+                st.var[j] = bv;
             } else {
-                let total = self.count + n;
-                let delta = bm - self.mean[j];
-                let m2 = self.var[j] * self.count + bv * n + delta * delta * self.count * n / total;
-                self.mean[j] += delta * n / total;
-                self.var[j] = m2 / total;
+                let total = st.count + n;
+                let delta = bm - st.mean[j];
+                let m2 = st.var[j] * st.count + bv * n + delta * delta * st.count * n / total;
+                st.mean[j] += delta * n / total;
+                st.var[j] = m2 / total;
             }
         }
-        self.count += n;
+        st.count += n;
     }
 
-    /// `clip((x − mean)/√(var + eps))` per feature; identity when disabled.
+    /// `clip((x − mean)/√(var + eps))` per feature ([`Normalizer::apply`]); identity when disabled.
     pub fn apply(&self, x: &DMatrix<f64>) -> DMatrix<f64> {
         if !self.enabled {
             return x.clone();
         }
-        let inv: Vec<f64> = self
-            .var
-            .iter()
-            .map(|v| 1.0 / (v + self.eps).sqrt())
-            .collect();
+        let inv = self.stats.inv_std();
         DMatrix::from_fn(x.nrows(), x.ncols(), |r, c| {
-            let u = (x[(r, c)] - self.mean[r]) * inv[r];
-            self.clip.map_or(u, |k| u.clamp(-k, k))
+            self.stats.apply(r, x[(r, c)], &inv)
         })
     }
 
     /// The export form (`None` when disabled).
     pub fn to_export(&self) -> Option<Normalizer> {
-        self.enabled.then(|| Normalizer {
-            mean: self.mean.clone(),
-            var: self.var.clone(),
-            count: self.count,
-            eps: self.eps,
-            clip: self.clip,
-        })
+        self.enabled.then(|| self.stats.clone())
     }
 }
 
@@ -111,7 +97,7 @@ mod tests {
         let mean = data.iter().sum::<f64>() / 30.0;
         let var = data.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / 30.0;
         for n in [&one, &parts] {
-            assert!((n.mean[0] - mean).abs() < 1e-12 && (n.var[0] - var).abs() < 1e-12);
+            assert!((n.stats.mean[0] - mean).abs() < 1e-12 && (n.stats.var[0] - var).abs() < 1e-12);
         }
     }
 

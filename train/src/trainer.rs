@@ -15,7 +15,7 @@ use crate::env::{self, EnvSpec, VecEnv};
 use crate::eval::evaluate;
 use crate::optim::Adam;
 use crate::{Result, TrainError};
-use gpo_export::checkpoint::{CHECKPOINT_FORMAT, CHECKPOINT_VERSION};
+use gpo_export::checkpoint::{CheckpointView, CHECKPOINT_FORMAT, CHECKPOINT_VERSION};
 
 /// One iteration's figures (a line of `metrics.jsonl`).
 #[derive(Debug, Clone, PartialEq)]
@@ -133,12 +133,12 @@ impl Trainer {
                 message: format!("state.env: {e}"),
             })?;
         let spec = env.spec().clone();
-        if spec.task_info() != ckpt.task {
+        if spec.task_info() != ckpt.view.task {
             return Err(TrainError::Checkpoint {
                 path: path.to_owned(),
                 message: format!(
                     "task {:?} does not match this build's {:?}",
-                    ckpt.task,
+                    ckpt.view.task,
                     spec.task_info()
                 ),
             });
@@ -229,13 +229,15 @@ impl Trainer {
     /// The checkpoint of the current state.
     pub fn checkpoint(&self) -> Checkpoint {
         Checkpoint {
-            format: CHECKPOINT_FORMAT.into(),
-            version: CHECKPOINT_VERSION,
-            task: self.spec.task_info(),
-            algo: self.cfg.algo.name().into(),
-            seed: self.cfg.seed,
-            env_steps: self.env_steps(),
-            policy: self.agent.policy_section(),
+            view: CheckpointView {
+                format: CHECKPOINT_FORMAT.into(),
+                version: CHECKPOINT_VERSION,
+                task: self.spec.task_info(),
+                algo: self.cfg.algo.name().into(),
+                seed: self.cfg.seed,
+                env_steps: self.env_steps(),
+                policy: self.agent.policy_section(),
+            },
             config: self.cfg.clone(),
             state: TrainState {
                 agent: self.agent.clone(),

@@ -169,9 +169,13 @@ mod tests {
         assert!((g - 0.75).abs() < 1e-12, "formula: {g}");
         let (f, g) = double_clip_surrogate(lm, lp, 0.0, 1.0, DELTA, 0.2, Halt::Strict);
         assert!(g == 0.0 && (f - 0.75).abs() < 1e-12, "strict: {f} {g}");
-        // Moving back toward π is still allowed under the strict rule (A < 0).
-        let (_, g) = double_clip_surrogate(lm, lp, 0.0, -1.0, DELTA, 0.2, Halt::Strict);
-        assert!(g < 0.0);
+        // Moving back toward π is still allowed under the strict rule: with
+        // A < 0 and μ/β = 0.9 inside PPO's band, ∂ = ρA = −0.9 under both rules.
+        let lm = 0.9f64.ln();
+        for halt in [Halt::Formula, Halt::Strict] {
+            let (_, g) = double_clip_surrogate(lm, lp, 0.0, -1.0, DELTA, 0.2, halt);
+            assert!((g + 0.9).abs() < 1e-12, "{halt:?}: {g}");
+        }
     }
 
     #[test]

@@ -360,6 +360,8 @@ mod tests {
         cfg.num_envs = 4;
         cfg.unroll = 8;
         cfg.vf_coef = 0.0;
+        // Separate networks, so "reaches the learner only" has guider-only parameters to check.
+        cfg.shared = false;
         let mut env = env::make("tigerdoor", cfg.num_envs, 1).unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let spec = env.spec().clone();
@@ -387,45 +389,43 @@ mod tests {
             .sqrt()
     }
 
-    #[test]
-    fn bc_gradient_reaches_the_learner_only() {
-        let (mut agent, cfg, r) = setup(Algo::PpoBc);
+    /// Only the terms of `spec`, zero advantages and returns (so PPO terms vanish), all samples.
+    fn grads(
+        agent: &mut Agent,
+        cfg: &TrainConfig,
+        r: &Rollout,
+        guider: GuiderLoss,
+        learner_bc: bool,
+        alpha: f64,
+    ) -> Inputs {
         let spec = Spec {
             behaviour: Role::Guider,
             privileged_critic: true,
-            guider: GuiderLoss::None,
-            learner_bc: true,
+            guider,
+            learner_bc,
             learner_rl: RlWeight::Zero,
         };
         let n = r.steps * r.envs;
         let zeros = vec![0.0; n];
         let idx: Vec<usize> = (0..n).collect();
-        let inputs = Inputs::new(&agent, &r);
-        gradients(
-            &mut agent, &cfg, &spec, &r, &inputs, &zeros, &zeros, &idx, 0.0,
-        );
+        let inputs = Inputs::new(agent, r);
+        gradients(agent, cfg, &spec, r, &inputs, &zeros, &zeros, &idx, alpha);
+        inputs
+    }
+
+    #[test]
+    fn bc_gradient_reaches_the_learner_only() {
+        let (mut agent, cfg, r) = setup(Algo::PpoBc);
+        grads(&mut agent, &cfg, &r, GuiderLoss::None, true, 0.0);
         assert!(norm(agent.learner.params_mut()) > 1e-6);
         assert_eq!(norm(agent.guider.as_mut().unwrap().params_mut()), 0.0);
     }
 
     #[test]
     fn backtracking_gradient_reaches_the_guider_only() {
-        let (mut agent, cfg, r) = setup(Algo::GpoPenalty);
         // Zero advantages silence the PPO terms; α = 1 leaves only KL(μ ‖ π̂).
-        let spec = Spec {
-            behaviour: Role::Guider,
-            privileged_critic: true,
-            guider: GuiderLoss::Penalty,
-            learner_bc: false,
-            learner_rl: RlWeight::Zero,
-        };
-        let n = r.steps * r.envs;
-        let zeros = vec![0.0; n];
-        let idx: Vec<usize> = (0..n).collect();
-        let inputs = Inputs::new(&agent, &r);
-        gradients(
-            &mut agent, &cfg, &spec, &r, &inputs, &zeros, &zeros, &idx, 1.0,
-        );
+        let (mut agent, cfg, r) = setup(Algo::GpoPenalty);
+        grads(&mut agent, &cfg, &r, GuiderLoss::Penalty, false, 1.0);
         assert!(norm(agent.guider.as_mut().unwrap().params_mut()) > 1e-6);
         assert_eq!(norm(agent.learner.params_mut()), 0.0);
     }
@@ -434,20 +434,8 @@ mod tests {
     fn bc_gradient_matches_finite_differences_of_the_kl() {
         // The analytic learner gradient of mean KL(μ̂ ‖ π) equals central differences.
         let (mut agent, cfg, r) = setup(Algo::PpoBc);
-        let spec = Spec {
-            behaviour: Role::Guider,
-            privileged_critic: true,
-            guider: GuiderLoss::None,
-            learner_bc: true,
-            learner_rl: RlWeight::Zero,
-        };
+        let inputs = grads(&mut agent, &cfg, &r, GuiderLoss::None, true, 0.0);
         let n = r.steps * r.envs;
-        let zeros = vec![0.0; n];
-        let idx: Vec<usize> = (0..n).collect();
-        let inputs = Inputs::new(&agent, &r);
-        gradients(
-            &mut agent, &cfg, &spec, &r, &inputs, &zeros, &zeros, &idx, 0.0,
-        );
         let analytic = agent.learner.net.weights[0].grad[(0, 0)];
         let loss = |a: &Agent| {
             let p_mu = a
