@@ -82,8 +82,11 @@ pub struct TrainConfig {
 impl TrainConfig {
     /// Defaults for `task` and `algo`. The didactic tasks use the paper's
     /// TigerDoor table (γ 0.99, λ 1, ε 0.2, no entropy bonus, value weight
-    /// 1, grad norm 0.5, d_targ 0.001, clip ρ 1.1, α 1, 8 minibatches, one
-    /// network shared by guider and learner), scaled to this machine: 16 envs
+    /// 1, grad norm 0.5, d_targ 0.001, clip ρ 1.1, α 1, 8 minibatches; the GPO
+    /// family shares one network between guider and learner, as the paper's
+    /// GPO does, the baselines keep two — A2D and ADVISOR-co, whose learner
+    /// acts, collapse on TigerDoor when the guider's PPO step moves the
+    /// learner's weights), scaled to this machine: 16 envs
     /// × 64 steps instead of 64 × 1024, 10 epochs instead of 30, 2·10⁵ steps
     /// instead of 2·10⁶, and lr 1e-3 instead of 5e-5 to fit that budget (2e-3 made PPO-asym and
     /// A2D collapse on some TigerDoor seeds).
@@ -106,7 +109,7 @@ impl TrainConfig {
             max_grad_norm: 0.5,
             hidden: vec![64, 64],
             activation: "leaky_relu".into(),
-            shared: true,
+            shared: matches!(algo, Algo::GpoNaive | Algo::GpoPenalty | Algo::GpoClip | Algo::GpoAblation),
             head: "tanh_gaussian".into(),
             normalize_obs: true,
             norm_clip: None,
