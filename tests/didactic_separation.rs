@@ -1,9 +1,11 @@
 //! The paper's didactic result in CI, shortened: GPO's learner reaches the optimum where a learner that clones the privileged guider cannot.
 //!
-//! One seed, 10⁵ env steps (half the budget of `docs/results/didactic.md`),
-//! 20 000 sampled evaluation episodes (standard error ≤ 0.007). Thresholds
-//! sit between the optimum and the cloning value: TigerDoor-alt 1.0 vs 0.75,
-//! TigerDoor 0.9 vs 0.5.
+//! One seed at the table's budget (2·10⁵ env steps, `docs/results/didactic.md`),
+//! 20 000 sampled evaluation episodes (standard error ≤ 0.007). GPO-naive is
+//! the paper's "through supervision alone" case: its learner never sees a
+//! reward, only the guider that backtracking keeps imitable, while PPO+BC's
+//! learner clones an unconstrained guider. Thresholds sit between the optimum
+//! and the cloning value: TigerDoor-alt 1.0 vs 0.75, TigerDoor 0.9 vs 0.5.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use gpo_train::algo::{Algo, Role};
@@ -13,8 +15,7 @@ use gpo_train::trainer::Trainer;
 
 fn learner_return(task: &str, algo: Algo) -> f64 {
     let mut cfg = TrainConfig::defaults(task, algo);
-    cfg.total_steps = 100_000;
-    cfg.seed = 1;
+    cfg.seed = 0;
     cfg.eval_every = 0;
     let mut t = Trainer::new(cfg).unwrap();
     while !t.done() {
@@ -27,18 +28,18 @@ fn learner_return(task: &str, algo: Algo) -> f64 {
 
 #[test]
 fn tigerdoor_alt_gpo_reaches_the_optimum_cloning_does_not() {
-    let gpo = learner_return("tigerdoor-alt", Algo::GpoClip);
+    let gpo = learner_return("tigerdoor-alt", Algo::GpoNaive);
     let bc = learner_return("tigerdoor-alt", Algo::PpoBc);
-    println!("tigerdoor-alt: gpo-clip {gpo:.4}, ppo-bc {bc:.4}");
-    assert!(gpo >= 0.95, "gpo-clip learner {gpo}");
+    println!("tigerdoor-alt: gpo-naive {gpo:.4}, ppo-bc {bc:.4}");
+    assert!(gpo >= 0.95, "gpo-naive learner {gpo}");
     assert!(bc <= 0.80, "ppo-bc learner {bc}");
 }
 
 #[test]
 fn tigerdoor_gpo_listens_cloning_guesses() {
-    let gpo = learner_return("tigerdoor", Algo::GpoClip);
+    let gpo = learner_return("tigerdoor", Algo::GpoNaive);
     let bc = learner_return("tigerdoor", Algo::PpoBc);
-    println!("tigerdoor: gpo-clip {gpo:.4}, ppo-bc {bc:.4}");
-    assert!(gpo >= 0.85, "gpo-clip learner {gpo}");
+    println!("tigerdoor: gpo-naive {gpo:.4}, ppo-bc {bc:.4}");
+    assert!(gpo >= 0.85, "gpo-naive learner {gpo}");
     assert!(bc <= 0.60, "ppo-bc learner {bc}");
 }

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::algo::gpo::{Halt, InnerClip};
+use crate::algo::gpo::{Halt, InnerClip, MaskOn};
 use crate::algo::Algo;
 use crate::TrainError;
 
@@ -67,6 +67,9 @@ pub struct TrainConfig {
     /// GPO-clip's halt: `formula` (the paper's equation, the authors' code) or
     /// `strict` (the halting conditions as the paper states them; see `algo::gpo::Halt`).
     pub halt: Halt,
+    /// GPO-clip's mask: `sampled` (the stored action; the paper, the authors'
+    /// code) or `support` (any action of a categorical policy out of band).
+    pub mask_on: MaskOn,
     /// GPO-clip's fixed weight of the learner's RL term.
     pub rl_coef: f64,
     /// ADVISOR's α in `w = exp(−α·KL(μ ‖ π_aux))`.
@@ -109,7 +112,10 @@ impl TrainConfig {
             max_grad_norm: 0.5,
             hidden: vec![64, 64],
             activation: "leaky_relu".into(),
-            shared: matches!(algo, Algo::GpoNaive | Algo::GpoPenalty | Algo::GpoClip | Algo::GpoAblation),
+            shared: matches!(
+                algo,
+                Algo::GpoNaive | Algo::GpoPenalty | Algo::GpoClip | Algo::GpoAblation
+            ),
             head: "tanh_gaussian".into(),
             normalize_obs: true,
             norm_clip: None,
@@ -120,6 +126,7 @@ impl TrainConfig {
             alpha_cap: 10.0,
             inner_clip: InnerClip::Ratio(1.1),
             halt: Halt::Formula,
+            mask_on: MaskOn::Sampled,
             rl_coef: 1.0,
             advisor_alpha: 10.0,
             max_log_ratio: 10.0,

@@ -73,6 +73,27 @@ pub fn double_clip_surrogate(
     }
 }
 
+/// Which actions GPO-clip's backtracking mask looks at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MaskOn {
+    /// The stored action only (the paper, the authors' code).
+    Sampled,
+    /// Every action of a categorical policy: masked if any `μ(a)/π̂(a)` is
+    /// outside the band (continuous policies fall back to `Sampled`).
+    Support,
+}
+
+/// [`MaskOn::Support`] for one state: whether any action's log ratio of the
+/// log-probabilities `log_mu`, `log_pi` leaves the band.
+pub fn support_mask(log_mu: &[f64], log_pi: &[f64], inner: InnerClip) -> bool {
+    let (lo, hi) = inner.log_bounds();
+    log_mu
+        .iter()
+        .zip(log_pi)
+        .any(|(m, p)| m - p > hi || m - p < lo)
+}
+
 /// The backtracking mask: 1 where `μ/π̂` on the stored action is outside the
 /// inner band, i.e. where the guider has left the learner's reach and is
 /// pulled back by `KL(μ ‖ π̂)`.
@@ -186,6 +207,16 @@ mod tests {
         // Ratio form: band [1/1.1, 1.1] = ±0.0953 in log space.
         assert!(backtrack_mask(0.1, 0.0, InnerClip::Ratio(1.1)));
         assert!(!backtrack_mask(0.09, 0.0, InnerClip::Ratio(1.1)));
+    }
+
+    #[test]
+    fn support_mask_sees_actions_the_guider_no_longer_samples() {
+        // Sampled action inside the band (1.0 vs 0.95), but an unsampled action
+        // the guider dropped (0.01 vs 0.05) is far outside it.
+        let (mu, pi) = ([0.99f64.ln(), 0.01f64.ln()], [0.95f64.ln(), 0.05f64.ln()]);
+        assert!(!backtrack_mask(mu[0], pi[0], DELTA));
+        assert!(support_mask(&mu, &pi, DELTA));
+        assert!(!support_mask(&pi, &pi, DELTA));
     }
 
     #[test]

@@ -21,11 +21,12 @@ use rand::Rng;
 use serde::Serialize;
 
 use super::gae::{self, GaeInput};
-use super::gpo::{backtrack_mask, double_clip_surrogate, AlphaRule};
+use super::gpo::{backtrack_mask, double_clip_surrogate, support_mask, AlphaRule, MaskOn};
 use super::ppo::{clipped_surrogate, is_clipped};
 use super::{GuiderLoss, RlWeight, Role, Spec};
 use crate::agent::Agent;
 use crate::config::TrainConfig;
+use crate::dist::{categorical, DistKind};
 use crate::optim::Adam;
 use crate::rollout::Rollout;
 
@@ -232,7 +233,14 @@ fn gradients(
         for b in 0..m {
             let g = match spec.guider {
                 GuiderLoss::DoubleClip => {
-                    let masked = backtrack_mask(logp_mu[b], logp_pi[b], cfg.inner_clip);
+                    let masked = match (cfg.mask_on, dist) {
+                        (MaskOn::Support, DistKind::Categorical { .. }) => support_mask(
+                            &categorical::log_softmax(p_mu, b),
+                            &categorical::log_softmax(&p_pi, b),
+                            cfg.inner_clip,
+                        ),
+                        _ => backtrack_mask(logp_mu[b], logp_pi[b], cfg.inner_clip),
+                    };
                     kl_w[b] = f64::from(u8::from(masked)) * inv_m;
                     st.mask_frac += f64::from(u8::from(masked)) * inv_m;
                     double_clip_surrogate(
