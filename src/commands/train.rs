@@ -23,8 +23,9 @@ pub struct TrainArgs {
     /// Task (`gpo tasks`).
     #[arg(long, default_value = "tigerdoor-alt")]
     task: String,
-    /// Algorithm (`gpo algos`).
-    #[arg(long, default_value = "gpo-clip")]
+    /// Algorithm (`gpo algos`). The default is the GPO variant that reached the
+    /// optimum on every seed of docs/results/didactic.md.
+    #[arg(long, default_value = "gpo-penalty")]
     algo: String,
     /// Seed of every random stream.
     #[arg(long)]
@@ -188,14 +189,22 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     }
     bar.finish_and_clear();
     write_curves(&args.out, &history, &title)?;
-    let last = history.last().copied().unwrap_or((0.0, None, None));
+    // The in-training evaluations are small; the summary gets its own.
+    let episodes = trainer.cfg.eval_episodes.max(2000);
+    let task = &trainer.cfg.task;
+    let seed = trainer.cfg.seed ^ 0x5eed;
+    let show = |role| {
+        evaluate(&trainer.agent, task, role, episodes, seed, false).map_or("n/a".to_owned(), |r| {
+            format!("{:.3} ± {:.3}", r.mean, r.std)
+        })
+    };
     println!(
-        "trained {} on {} for {} env steps: learner return {}, guider return {}",
+        "trained {} on {} for {} env steps: learner return {}, guider return {} ({episodes} sampled episodes)",
         trainer.cfg.algo.name(),
         trainer.cfg.task,
         trainer.env_steps(),
-        last.1.map_or("n/a".into(), |v| format!("{v:.3}")),
-        last.2.map_or("n/a".into(), |v| format!("{v:.3}"))
+        show(Role::Learner),
+        show(Role::Guider),
     );
     println!(
         "wrote {}, {}, {}",
