@@ -11,7 +11,39 @@ use gpo_train::algo::Algo;
 use gpo_train::config::TrainConfig;
 use gpo_train::trainer::Trainer;
 
+/// Forward + backward of a 2×64 MLP on a 1024-sample minibatch: one batched
+/// pass vs 1024 single-sample passes (what a per-sample loop would cost).
+fn batched_vs_loop() {
+    use gpo_train::nets::{Act, Mlp};
+    use nalgebra::DMatrix;
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let mut net = Mlp::new(&mut rng, 16, &[64, 64], 4, Act::Tanh, 1.0);
+    let x = DMatrix::from_fn(16, 1024, |r, c| ((r * 31 + c * 17) % 13) as f64 * 0.1 - 0.6);
+    let dy = DMatrix::from_element(4, 1024, 1e-3);
+    let reps = 50;
+    let start = Instant::now();
+    for _ in 0..reps {
+        net.zero_grad();
+        let (_, cache) = net.forward(&x);
+        std::hint::black_box(net.backward(&cache, &dy));
+    }
+    let batched = start.elapsed() / reps;
+    let start = Instant::now();
+    for _ in 0..reps {
+        net.zero_grad();
+        for c in 0..1024 {
+            let xc = x.columns(c, 1).into_owned();
+            let (_, cache) = net.forward(&xc);
+            std::hint::black_box(net.backward(&cache, &dy.columns(c, 1).into_owned()));
+        }
+    }
+    let looped = start.elapsed() / reps;
+    println!("2×64 MLP forward+backward, 1024 samples: batched {batched:?}, per-sample loop {looped:?} ({:.1}× slower)", looped.as_secs_f64() / batched.as_secs_f64());
+}
+
 fn main() {
+    batched_vs_loop();
     let iterations = 60;
     let make = |algo| {
         let mut c = TrainConfig::defaults("tigerdoor", algo);
