@@ -116,3 +116,11 @@ fn a_killed_writer_leaves_the_old_or_the_new_checkpoint() {
     }
     assert!(last_iteration > 0, "at least one checkpoint was written");
 }
+
+#[test]
+fn a_checkpoint_whose_state_does_not_fit_its_config_is_refused() {
+    let mut c = run(config(Algo::GpoClip, 1, 1), 1).checkpoint();
+    c.config.num_envs += 1;
+    let e = Trainer::resume(c, "edited.json").unwrap_err().to_string();
+    assert!(e.contains("edited.json") && e.contains("num_envs"), "{e}");
+}

@@ -132,6 +132,17 @@ impl Trainer {
                 path: path.to_owned(),
                 message: format!("state.env: {e}"),
             })?;
+        let n = cfg.num_envs;
+        if env.num_envs() != n || ckpt.state.running_returns.len() != n {
+            return Err(TrainError::Checkpoint {
+                path: path.to_owned(),
+                message: format!(
+                    "config.num_envs is {n} but state.env holds {} environments and state.running_returns {}",
+                    env.num_envs(),
+                    ckpt.state.running_returns.len()
+                ),
+            });
+        }
         let spec = env.spec().clone();
         if spec.task_info() != ckpt.view.task {
             return Err(TrainError::Checkpoint {
