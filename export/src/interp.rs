@@ -149,6 +149,18 @@ impl Interpreter {
     /// Runs the layers and returns the head's input (pre-squash values or
     /// logits). Advances recurrent state.
     pub fn head_input(&mut self, obs: &[f32]) -> Result<&[f32], ModelError> {
+        self.run(obs)?;
+        Ok(&self.cur)
+    }
+
+    /// One control step: layers, then the head. Advances recurrent state.
+    pub fn act(&mut self, obs: &[f32]) -> Result<Action, ModelError> {
+        self.run(obs)?;
+        Ok(apply_head(&self.head, &self.cur))
+    }
+
+    /// Runs the layers, leaving the head input in `self.cur`.
+    fn run(&mut self, obs: &[f32]) -> Result<(), ModelError> {
         if obs.len() != self.obs_dim {
             return Err(ModelError::DimMismatch {
                 field: "obs".into(),
@@ -200,14 +212,7 @@ impl Interpreter {
                 }
             }
         }
-        Ok(&self.cur)
-    }
-
-    /// One control step: layers, then the head. Advances recurrent state.
-    pub fn act(&mut self, obs: &[f32]) -> Result<Action, ModelError> {
-        let head = self.head.clone();
-        let y = self.head_input(obs)?;
-        Ok(apply_head(&head, y))
+        Ok(())
     }
 }
 

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::document;
 use crate::error::{ExportError, ModelError, Result};
-use crate::network::{check_finite, check_layers, check_len, Layer};
+use crate::network::{check_finite, check_len, layer_outputs, Layer};
 
 /// `format` of a model document.
 pub const MODEL_FORMAT: &str = "gpo-model";
@@ -161,21 +161,18 @@ impl Model {
     /// Checks every shape, every value's finiteness and the head; returns the
     /// shape facts that the interpreter and codegen use.
     pub fn validate(&self) -> Result<Shape, ModelError> {
-        let out = check_layers("layers", &self.layers, self.obs_dim)?;
+        let layer_outputs = layer_outputs("layers", &self.layers, self.obs_dim)?;
         self.head.check("head")?;
+        let out = layer_outputs.last().copied().unwrap_or(self.obs_dim);
         check_len(
             "layers (output of the last layer)",
             out,
             self.head.input_dim(),
         )?;
-        let mut layer_inputs = Vec::with_capacity(self.layers.len());
-        let mut layer_outputs = Vec::with_capacity(self.layers.len());
-        let mut dim = self.obs_dim;
-        for (i, layer) in self.layers.iter().enumerate() {
-            layer_inputs.push(dim);
-            dim = layer.check(&format!("layers[{i}]"), dim)?;
-            layer_outputs.push(dim);
-        }
+        let layer_inputs = std::iter::once(self.obs_dim)
+            .chain(layer_outputs.iter().copied())
+            .take(self.layers.len())
+            .collect();
         let action_dim = match self.head {
             ActionHead::CategoricalArgmax { .. } => 1,
             _ => self.head.input_dim(),

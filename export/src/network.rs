@@ -246,6 +246,18 @@ impl Network {
 /// Validates a layer chain starting at `in_dim`; `field` names the list
 /// (`layers`, `policy.learner.network.layers`, …).
 pub fn check_layers(field: &str, layers: &[Layer], in_dim: usize) -> Result<usize, ModelError> {
+    Ok(layer_outputs(field, layers, in_dim)?
+        .last()
+        .copied()
+        .unwrap_or(in_dim))
+}
+
+/// Validates a layer chain and returns each layer's output width, in order.
+pub fn layer_outputs(
+    field: &str,
+    layers: &[Layer],
+    in_dim: usize,
+) -> Result<Vec<usize>, ModelError> {
     if in_dim == 0 {
         return Err(ModelError::DimMismatch {
             field: format!("{field} input"),
@@ -253,12 +265,15 @@ pub fn check_layers(field: &str, layers: &[Layer], in_dim: usize) -> Result<usiz
             got: 0,
         });
     }
+    let mut dim = in_dim;
     layers
         .iter()
         .enumerate()
-        .try_fold(in_dim, |dim, (i, layer)| {
-            layer.check(&format!("{field}[{i}]"), dim)
+        .map(|(i, layer)| {
+            dim = layer.check(&format!("{field}[{i}]"), dim)?;
+            Ok(dim)
         })
+        .collect()
 }
 
 pub(crate) fn check_len(field: &str, got: usize, expected: usize) -> Result<(), ModelError> {

@@ -104,12 +104,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
             bail!("{}: a run already exists here; pass --resume to continue it or choose another --out (or --force to start over)", ckpt_path.display());
         }
         let algo = parse_algo(&args.algo)?;
-        if env::make(&args.task, 1, 0).is_none() {
-            let hint = env::suggest(&args.task)
-                .map(|s| format!(" (did you mean {s:?}?)"))
-                .unwrap_or_default();
-            bail!("unknown task {:?}{hint}; `gpo tasks` lists them", args.task);
-        }
+        // An unknown task is Trainer::new's typed error (with a suggestion).
         let mut cfg = TrainConfig::defaults(&args.task, algo);
         if let Some(path) = &args.config {
             let text = std::fs::read_to_string(path)

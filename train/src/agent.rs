@@ -229,16 +229,6 @@ impl Agent {
         }
     }
 
-    /// Forward pass of the separate guider (a zero-width result if there is none).
-    pub fn guider_forward(&self, x: &DMatrix<f64>) -> (DMatrix<f64>, ActorCache) {
-        match &self.guider {
-            Some(g) => g.forward(x),
-            None => self
-                .learner
-                .forward(&DMatrix::zeros(self.learner.net.input_dim, x.ncols())),
-        }
-    }
-
     /// Whether a guider exists.
     pub fn has_guider(&self) -> bool {
         self.shared || self.guider.is_some()

@@ -53,6 +53,29 @@ pub struct UpdateStats {
     pub advisor_w: f64,
 }
 
+impl UpdateStats {
+    /// The averaged fields (explained variance is set once per iteration).
+    fn averaged(&mut self) -> [&mut f64; 8] {
+        [
+            &mut self.approx_kl,
+            &mut self.clipfrac,
+            &mut self.value_loss,
+            &mut self.kl,
+            &mut self.mask_frac,
+            &mut self.grad_norm,
+            &mut self.entropy,
+            &mut self.advisor_w,
+        ]
+    }
+
+    /// Sums a minibatch's stats into an epoch's.
+    fn accumulate(&mut self, mut other: UpdateStats) {
+        for (a, b) in self.averaged().into_iter().zip(other.averaged()) {
+            *a += *b;
+        }
+    }
+}
+
 /// Normalised inputs of every role over all `N` samples (statistics frozen for the iteration).
 struct Inputs {
     learner: DMatrix<f64>,
@@ -119,27 +142,10 @@ pub fn update<R: Rng + ?Sized>(
             let mut params = agent.params_mut();
             s.grad_norm = Adam::clip_grad_norm(&mut params, cfg.max_grad_norm);
             adam.step(&mut params);
-            epoch.approx_kl += s.approx_kl;
-            epoch.clipfrac += s.clipfrac;
-            epoch.value_loss += s.value_loss;
-            epoch.kl += s.kl;
-            epoch.mask_frac += s.mask_frac;
-            epoch.grad_norm += s.grad_norm;
-            epoch.entropy += s.entropy;
-            epoch.advisor_w += s.advisor_w;
+            epoch.accumulate(s);
         }
-        let m = cfg.minibatches as f64;
-        for v in [
-            &mut epoch.approx_kl,
-            &mut epoch.clipfrac,
-            &mut epoch.value_loss,
-            &mut epoch.kl,
-            &mut epoch.mask_frac,
-            &mut epoch.grad_norm,
-            &mut epoch.entropy,
-            &mut epoch.advisor_w,
-        ] {
-            *v /= m;
+        for v in epoch.averaged() {
+            *v /= cfg.minibatches as f64;
         }
         if spec.guider == GuiderLoss::Penalty {
             *alpha = rule.update(*alpha, epoch.kl);
@@ -192,15 +198,11 @@ fn gradients(
     let mut d_pi = DMatrix::zeros(p_pi.nrows(), m);
 
     // Guider (a second pass of the shared network, or the separate one).
-    let guider = inputs.guider.as_ref().map(|gx_all| {
-        let gx = gx_all.select_columns(idx.iter());
-        let (p, c) = if agent.shared {
-            agent.learner.forward(&gx)
-        } else {
-            agent.guider_forward(&gx)
-        };
-        (p, c)
-    });
+    let guider = inputs
+        .guider
+        .as_ref()
+        .zip(agent.guider_parts())
+        .map(|(gx_all, (actor, _))| actor.forward(&gx_all.select_columns(idx.iter())));
 
     // ADVISOR's auxiliary imitation policy and weights w = exp(−α·KL(μ̂ ‖ π_aux)).
     let mut w_bc = vec![1.0; m];
