@@ -12,8 +12,9 @@ use std::sync::Mutex;
 
 use gpo_train::algo::{Algo, Role};
 use gpo_train::config::TrainConfig;
+use gpo_train::env::TaskRef;
 use gpo_train::eval::evaluate;
-use gpo_train::plot::{curves, Series};
+use gpo_train::plot::{mean_curves, mean_std, mean_std_cell, CurveGroup};
 use gpo_train::trainer::Trainer;
 
 const TASKS: [&str; 2] = ["tigerdoor", "tigerdoor-alt"];
@@ -45,7 +46,7 @@ fn train(task: &'static str, algo: Algo, seed: u64) -> Run {
     let secs = start.elapsed().as_secs_f64();
     let learner = evaluate(
         &t.agent,
-        task,
+        TaskRef::new(task),
         Role::Learner,
         EVAL_EPISODES,
         1_000 + seed,
@@ -55,7 +56,7 @@ fn train(task: &'static str, algo: Algo, seed: u64) -> Run {
     .mean;
     let guider = evaluate(
         &t.agent,
-        task,
+        TaskRef::new(task),
         Role::Guider,
         EVAL_EPISODES,
         1_000 + seed,
@@ -71,15 +72,6 @@ fn train(task: &'static str, algo: Algo, seed: u64) -> Run {
         steps: t.env_steps(),
         steps_per_s: t.env_steps() as f64 / secs,
     }
-}
-
-fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    (
-        m,
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt(),
-    )
 }
 
 fn main() {
@@ -138,15 +130,15 @@ fn main() {
         let mut row = format!("| `{}` |", algo.name());
         for task in TASKS {
             let c = cell(task, algo);
-            let (lm, ls) = mean_std(&c.iter().map(|r| r.learner).collect::<Vec<_>>());
+            let l: Vec<f64> = c.iter().map(|r| r.learner).collect();
             let g: Vec<f64> = c.iter().filter_map(|r| r.guider).collect();
-            let gs = if g.is_empty() {
-                "—".to_owned()
-            } else {
-                let (gm, gsd) = mean_std(&g);
-                format!("{gm:.3} ± {gsd:.3}")
-            };
-            write!(row, " {lm:.3} ± {ls:.3} | {gs} |").unwrap();
+            write!(
+                row,
+                " {} | {} |",
+                mean_std_cell(&l, 3),
+                mean_std_cell(&g, 3)
+            )
+            .unwrap();
         }
         writeln!(md, "{row}").unwrap();
     }
@@ -170,39 +162,23 @@ fn main() {
     .unwrap();
     std::fs::write(out.join("didactic.md"), &md).unwrap();
     for task in TASKS {
-        let series: Vec<Series> = [
+        let algos = [
             Algo::PpoBc,
             Algo::PpoAsym,
             Algo::GpoNaive,
             Algo::GpoPenalty,
             Algo::GpoClip,
-        ]
-        .iter()
-        .map(|&algo| {
-            let c = cell(task, algo);
-            let len = c.iter().map(|r| r.curve.len()).min().unwrap_or(0);
-            let points: Vec<(f64, f64)> = (0..len)
-                .map(|i| {
-                    (
-                        c[0].curve[i].0,
-                        c.iter().map(|r| r.curve[i].1).sum::<f64>() / c.len() as f64,
-                    )
-                })
-                .collect();
-            let band = (0..len)
-                .map(|i| mean_std(&c.iter().map(|r| r.curve[i].1).collect::<Vec<_>>()).1)
-                .collect();
-            Series {
-                label: algo.name().into(),
-                points,
-                band: Some(band),
-            }
-        })
-        .collect();
-        curves(
+        ];
+        let cells: Vec<Vec<Run>> = algos.iter().map(|&a| cell(task, a)).collect();
+        let groups: Vec<CurveGroup> = algos
+            .iter()
+            .zip(&cells)
+            .map(|(algo, c)| (algo.name(), c.iter().map(|r| r.curve.as_slice()).collect()))
+            .collect();
+        mean_curves(
             &out.join(format!("didactic-{task}.svg")),
             &format!("{task}: learner return (mean ± std, {seeds} seeds)"),
-            &series,
+            &groups,
         )
         .unwrap();
     }

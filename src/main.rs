@@ -5,6 +5,12 @@
 
 mod commands;
 
+// Training allocates matrices of a few hundred KiB per minibatch; glibc
+// serves those with mmap/munmap pairs and page faults (about a tenth of the
+// time in a profile), mimalloc from reused pages.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};

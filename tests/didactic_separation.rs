@@ -10,6 +10,7 @@
 
 use gpo_train::algo::{Algo, Role};
 use gpo_train::config::TrainConfig;
+use gpo_train::env::TaskRef;
 use gpo_train::eval::evaluate;
 use gpo_train::trainer::Trainer;
 
@@ -21,9 +22,16 @@ fn learner_return(task: &str, algo: Algo) -> f64 {
     while !t.done() {
         t.step();
     }
-    evaluate(&t.agent, task, Role::Learner, 20_000, 99, false)
-        .unwrap()
-        .mean
+    evaluate(
+        &t.agent,
+        TaskRef::new(task),
+        Role::Learner,
+        20_000,
+        99,
+        false,
+    )
+    .unwrap()
+    .mean
 }
 
 #[test]

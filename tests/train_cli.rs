@@ -13,7 +13,21 @@ fn tasks_and_algos_are_listed_one_per_line() {
         .lines()
         .map(|l| l.split_whitespace().next().unwrap())
         .collect();
-    assert_eq!(names, ["tigerdoor", "tigerdoor-alt"]);
+    assert_eq!(names[..2], ["tigerdoor", "tigerdoor-alt"]);
+    let mut want = vec![];
+    for base in [
+        "cartpole",
+        "inverted-double-pendulum",
+        "reacher",
+        "swimmer",
+        "hopper",
+        "walker2d",
+    ] {
+        for suffix in ["", "-stateless", "-easy", "-medium", "-hard"] {
+            want.push(format!("{base}{suffix}"));
+        }
+    }
+    assert_eq!(names[2..], want);
     let (code, out, _) = gpo(&["algos"]);
     assert_eq!(code, 0);
     let names: Vec<&str> = out
@@ -177,4 +191,60 @@ fn bad_input_exits_2_and_names_it() {
     assert_eq!(code, 2);
     assert!(err.contains("ckpt.json"), "{err}");
     assert!(!out.exists(), "nothing written for bad input");
+}
+
+#[test]
+fn noise_applies_to_simulated_tasks_only_and_is_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let (code, _, err) = gpo(&[
+        "train",
+        "--task",
+        "tigerdoor",
+        "--noise",
+        "0.1",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("noise") && err.contains("tigerdoor"), "{err}");
+    assert!(!out.join("checkpoint.json").exists());
+    let (code, _, err) = gpo(&[
+        "train",
+        "--task",
+        "cartpole-stateless",
+        "--noise=-1",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("noise") && err.contains("-1"), "{err}");
+    let (code, _, err) = gpo(&[
+        "train",
+        "--task",
+        "cartpole-stateless",
+        "--noise",
+        "0.5",
+        "--steps",
+        "2048",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let ckpt: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("checkpoint.json")).unwrap())
+            .unwrap();
+    assert_eq!(ckpt["config"]["noise"], 0.5);
+    assert_eq!(ckpt["task"]["obs_dim"], 2);
+    let (code, _, err) = gpo(&[
+        "eval",
+        "--checkpoint",
+        out.join("checkpoint.json").to_str().unwrap(),
+        "--episodes",
+        "3",
+    ]);
+    assert_eq!(code, 0, "{err}");
 }

@@ -7,6 +7,7 @@ use gpo_export::freeze;
 use gpo_export::interp::{Action, Interpreter};
 use gpo_train::algo::{Algo, Role};
 use gpo_train::config::TrainConfig;
+use gpo_train::env::TaskRef;
 use gpo_train::eval::evaluate_with;
 use gpo_train::trainer::Trainer;
 
@@ -30,7 +31,7 @@ fn train_export_compare(task: &str, steps: u64) -> (usize, f64) {
     let compared = RefCell::new(0usize);
     let result = evaluate_with(
         &t.agent,
-        task,
+        TaskRef::new(task),
         Role::Learner,
         300,
         77,

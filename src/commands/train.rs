@@ -33,6 +33,10 @@ pub struct TrainArgs {
     /// Environment steps (rounded up to whole iterations).
     #[arg(long)]
     steps: Option<u64>,
+    /// Observation noise σ on the learner's view, replacing the variant's
+    /// (simulated tasks; e.g. `--task cartpole-stateless --noise 0.5`).
+    #[arg(long, value_name = "SIGMA")]
+    noise: Option<f64>,
     /// TOML file whose keys override the task's defaults (unknown keys are errors).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
@@ -119,6 +123,11 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         if let Some(steps) = args.steps {
             cfg.total_steps = steps;
         }
+        if args.noise.is_some() {
+            cfg.noise = args.noise;
+        }
+        cfg.validate()
+            .map_err(|m| anyhow::anyhow!("invalid configuration: {m}"))?;
         Trainer::new(cfg)?
     };
     std::fs::create_dir_all(&args.out)
@@ -185,11 +194,23 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     bar.finish_and_clear();
     write_curves(&args.out, &history, &title)?;
     // The in-training evaluations are small; the summary gets its own.
-    let episodes = trainer.cfg.eval_episodes.max(2000);
-    let task = &trainer.cfg.task;
+    // (Simulated episodes are up to 1000 steps long: fewer, longer ones.)
+    let episodes = if env::accepts_noise(&trainer.cfg.task) {
+        trainer.cfg.eval_episodes.max(100)
+    } else {
+        trainer.cfg.eval_episodes.max(2000)
+    };
     let seed = trainer.cfg.seed ^ 0x5eed;
     let show = |role| {
-        evaluate(&trainer.agent, task, role, episodes, seed, false).map_or("n/a".to_owned(), |r| {
+        evaluate(
+            &trainer.agent,
+            trainer.cfg.task_ref(),
+            role,
+            episodes,
+            seed,
+            false,
+        )
+        .map_or("n/a".to_owned(), |r| {
             format!("{:.3} ± {:.3}", r.mean, r.std)
         })
     };
@@ -240,7 +261,7 @@ pub fn eval(args: &EvalArgs) -> Result<ExitCode> {
     let task = &ckpt.config.task;
     let learner = evaluate(
         agent,
-        task,
+        ckpt.config.task_ref(),
         Role::Learner,
         args.episodes,
         args.seed,
@@ -254,7 +275,7 @@ pub fn eval(args: &EvalArgs) -> Result<ExitCode> {
     })?;
     let guider = evaluate(
         agent,
-        task,
+        ckpt.config.task_ref(),
         Role::Guider,
         args.episodes,
         args.seed,
@@ -284,8 +305,8 @@ pub fn eval(args: &EvalArgs) -> Result<ExitCode> {
 
 /// `gpo tasks`.
 pub fn tasks() -> ExitCode {
-    for (name, desc) in env::TASKS {
-        println!("{name:<16} {desc}");
+    for (name, desc) in env::tasks() {
+        println!("{name:<34} {desc}");
     }
     ExitCode::SUCCESS
 }

@@ -80,6 +80,17 @@ pub struct TrainConfig {
     pub eval_every: u64,
     /// Episodes per evaluation.
     pub eval_episodes: usize,
+    /// Observation noise σ replacing the task variant's (simulated tasks only).
+    #[serde(default)]
+    pub noise: Option<f64>,
+    /// Rewards are multiplied by this before learning (the paper's `r_s`;
+    /// reported returns stay unscaled).
+    #[serde(default = "one")]
+    pub reward_scale: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 impl TrainConfig {
@@ -94,6 +105,53 @@ impl TrainConfig {
     /// instead of 2·10⁶, and lr 1e-3 instead of 5e-5 to fit that budget (2e-3 made PPO-asym and
     /// A2D collapse on some TigerDoor seeds).
     pub fn defaults(task: &str, algo: Algo) -> Self {
+        let base = Self::didactic(task, algo);
+        if crate::env::accepts_noise(task) {
+            base.physics()
+        } else {
+            base
+        }
+    }
+
+    /// The simulated tasks' defaults: the paper's Brax tables (lr 3e-4,
+    /// λ 0.95, ε 0.3, SiLU, 4 epochs; per task γ, entropy, δ and α from
+    /// Table "Adopted hyperparameters", borrowed from the closest listed
+    /// task where ours is not listed), scaled to 2 cores: 64 envs × 32 steps
+    /// (2048 per iteration) in 4 minibatches instead of 2048 envs, 2×64
+    /// networks instead of 2×128, and 3·10⁵–10⁶ steps instead of 3·10⁷.
+    fn physics(mut self) -> Self {
+        let (base, _) = crate::env::physics::Level::split(&self.task);
+        // (γ, entropy, δ, α, reward scale, steps)
+        let (gamma, ent, delta, alpha, scale, steps) = match base {
+            "inverted-double-pendulum" => (0.997, 0.01, 0.1, 0.0, 0.1, 500_000),
+            "swimmer" => (0.997, 0.01, 0.3, 3.0, 1.0, 1_000_000),
+            "hopper" | "walker2d" => (0.99, 0.01, 0.1, 2.0, 0.1, 1_000_000),
+            "reacher" => (0.99, 0.001, 0.1, 2.0, 1.0, 500_000),
+            // cartpole: the didactic/POPGym CartPole choices (α 1), IDP's δ.
+            _ => (0.99, 0.001, 0.1, 1.0, 0.1, 300_000),
+        };
+        self.total_steps = steps;
+        self.num_envs = 64;
+        self.unroll = 32;
+        self.epochs = 4;
+        self.minibatches = 4;
+        self.lr = 3e-4;
+        self.gamma = gamma;
+        self.gae_lambda = 0.95;
+        self.clip_eps = 0.3;
+        self.ent_coef = ent;
+        self.vf_coef = 0.5;
+        self.max_grad_norm = 1.0;
+        self.activation = "silu".into();
+        self.inner_clip = InnerClip::Delta(delta);
+        self.rl_coef = alpha;
+        self.reward_scale = scale;
+        self.eval_every = 10;
+        self.eval_episodes = 16;
+        self
+    }
+
+    fn didactic(task: &str, algo: Algo) -> Self {
         TrainConfig {
             task: task.to_owned(),
             algo,
@@ -132,6 +190,8 @@ impl TrainConfig {
             max_log_ratio: 10.0,
             eval_every: 5,
             eval_episodes: 200,
+            noise: None,
+            reward_scale: 1.0,
         }
     }
 
@@ -201,6 +261,23 @@ impl TrainConfig {
                 self.head
             ));
         }
+        if let Some(n) = self.noise {
+            if !(n >= 0.0 && n.is_finite()) {
+                return Err(format!("noise must be a finite σ ≥ 0, got {n}"));
+            }
+            if !crate::env::accepts_noise(&self.task) {
+                return Err(format!(
+                    "noise applies to the simulated tasks, not {:?}",
+                    self.task
+                ));
+            }
+        }
+        if !(self.reward_scale > 0.0 && self.reward_scale.is_finite()) {
+            return Err(format!(
+                "reward_scale must be positive, got {}",
+                self.reward_scale
+            ));
+        }
         match self.inner_clip {
             InnerClip::Delta(d) if !(0.0 < d && d < 1.0) => {
                 return Err(format!("inner_clip.delta must be in (0, 1), got {d}"))
@@ -211,6 +288,14 @@ impl TrainConfig {
             _ => {}
         }
         Ok(())
+    }
+
+    /// The task with its noise override.
+    pub fn task_ref(&self) -> crate::env::TaskRef<'_> {
+        crate::env::TaskRef {
+            name: &self.task,
+            noise: self.noise,
+        }
     }
 
     /// Environment steps per iteration.

@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::agent::Agent;
 use crate::algo::Role;
-use crate::env;
+use crate::env::{self, TaskRef};
 
 /// Mean and standard deviation of episode returns.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -33,7 +33,7 @@ pub type StepObserver<'a> = dyn FnMut(&DMatrix<f64>, &DMatrix<f64>, &DMatrix<f64
 /// Evaluates `role`; `None` if the agent has no such role or the task is unknown.
 pub fn evaluate(
     agent: &Agent,
-    task: &str,
+    task: TaskRef<'_>,
     role: Role,
     episodes: usize,
     seed: u64,
@@ -54,7 +54,7 @@ pub fn evaluate(
 /// controller against the trainer's own actions).
 pub fn evaluate_with(
     agent: &Agent,
-    task: &str,
+    task: TaskRef<'_>,
     role: Role,
     episodes: usize,
     seed: u64,
@@ -66,7 +66,7 @@ pub fn evaluate_with(
     }
     // A stream apart from training's: evaluation never perturbs a run.
     let env_seed = seed ^ 0x6576_616c_5eed_0001;
-    let mut env = env::make(task, episodes, env_seed)?;
+    let mut env = env::make(task.name, episodes, env_seed, task.noise)?;
     let mut rng = ChaCha8Rng::seed_from_u64(env_seed);
     let spec = env.spec().clone();
     let mut returns = vec![0.0; episodes];

@@ -34,12 +34,12 @@ pub enum TrainError {
         message: String,
     },
     /// The task name is not known.
-    #[error("unknown task {name:?}{}; `gpo tasks` lists them", suggestion.map(|s| format!(" (did you mean {s:?}?)")).unwrap_or_default())]
+    #[error("unknown task {name:?}{}; `gpo tasks` lists them", suggestion.as_ref().map(|s| format!(" (did you mean {s:?}?)")).unwrap_or_default())]
     UnknownTask {
         /// The name given.
         name: String,
         /// The closest known name.
-        suggestion: Option<&'static str>,
+        suggestion: Option<String>,
     },
     /// A checkpoint does not fit this build (task or shapes changed).
     #[error("{path}: {message}")]

@@ -104,3 +104,54 @@ pub fn curves(path: &Path, title: &str, series: &[Series]) -> Result<()> {
         .map_err(|e| err(e.to_string()))?;
     root.present().map_err(|e| err(e.to_string()))
 }
+
+/// Mean and population standard deviation of `v` (`(NaN, NaN)` when empty).
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    (
+        m,
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt(),
+    )
+}
+
+/// The mean curve of several runs (truncated to the shortest) with a ± std
+/// band; every run must have its points at the same steps.
+pub fn mean_series(label: &str, runs: &[&[(f64, f64)]]) -> Series {
+    let len = runs.iter().map(|r| r.len()).min().unwrap_or(0);
+    let mut points = Vec::with_capacity(len);
+    let mut band = Vec::with_capacity(len);
+    for i in 0..len {
+        let ys: Vec<f64> = runs.iter().map(|r| r[i].1).collect();
+        let (m, s) = mean_std(&ys);
+        points.push((runs[0][i].0, m));
+        band.push(s);
+    }
+    Series {
+        label: label.to_owned(),
+        points,
+        band: Some(band),
+    }
+}
+
+/// A labelled group of runs' learning curves (points `(env_steps, return)`).
+pub type CurveGroup<'a> = (&'a str, Vec<&'a [(f64, f64)]>);
+
+/// Writes [`curves`] of the mean (± std) learning curve of each labelled
+/// group of runs.
+pub fn mean_curves(path: &Path, title: &str, groups: &[CurveGroup<'_>]) -> Result<()> {
+    let series: Vec<Series> = groups
+        .iter()
+        .map(|(label, runs)| mean_series(label, runs))
+        .collect();
+    curves(path, title, &series)
+}
+
+/// `"m ± s"` of `v` with `digits` decimals, or `"—"` when `v` is empty (a table cell).
+pub fn mean_std_cell(v: &[f64], digits: usize) -> String {
+    if v.is_empty() {
+        return "—".to_owned();
+    }
+    let (m, s) = mean_std(v);
+    format!("{m:.digits$} ± {s:.digits$}")
+}

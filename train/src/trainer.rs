@@ -30,10 +30,24 @@ pub struct Metrics {
     pub guider_return: Option<f64>,
     /// GPO-penalty's α after this iteration.
     pub alpha: f64,
-    /// Environment steps per second of wall time, learning included.
+    /// Environment steps per second of wall time, collection and learning
+    /// included, evaluation excluded.
     pub steps_per_s: f64,
     /// Loss statistics.
     pub stats: UpdateStats,
+    /// Wall seconds of this iteration's rollout, update and evaluation.
+    pub seconds: Timing,
+}
+
+/// Where an iteration's wall time went (s).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Timing {
+    /// Acting and environment stepping.
+    pub rollout: f64,
+    /// Learning: losses, backward passes, Adam, normaliser refit.
+    pub update: f64,
+    /// In-training evaluation episodes.
+    pub eval: f64,
 }
 
 impl Metrics {
@@ -57,6 +71,9 @@ impl Metrics {
             "gpo/alpha": self.alpha,
             "gpo/mask_frac": self.stats.mask_frac,
             "advisor/w": self.stats.advisor_w,
+            "time/rollout_s": self.seconds.rollout,
+            "time/update_s": self.seconds.update,
+            "time/eval_s": self.seconds.eval,
         })
     }
 }
@@ -91,7 +108,7 @@ impl std::fmt::Debug for Trainer {
 }
 
 fn make_env(cfg: &TrainConfig) -> Result<Box<dyn VecEnv>> {
-    env::make(&cfg.task, cfg.num_envs, cfg.seed).ok_or_else(|| TrainError::UnknownTask {
+    env::make(&cfg.task, cfg.num_envs, cfg.seed, cfg.noise).ok_or_else(|| TrainError::UnknownTask {
         name: cfg.task.clone(),
         suggestion: env::suggest(&cfg.task),
     })
@@ -191,6 +208,9 @@ impl Trainer {
             &mut self.rng,
             &mut self.running,
         );
+        let mut rollout = rollout;
+        rollout.rewards *= self.cfg.reward_scale;
+        let t_rollout = start.elapsed().as_secs_f64();
         let stats = update(
             &mut self.agent,
             &mut self.adam,
@@ -201,6 +221,7 @@ impl Trainer {
         );
         self.agent.update_normalizers(&rollout.obs, &rollout.state);
         self.iteration += 1;
+        let t_update = start.elapsed().as_secs_f64();
         let behaviour_mean = (!rollout.episode_returns.is_empty()).then(|| {
             rollout.episode_returns.iter().sum::<f64>() / rollout.episode_returns.len() as f64
         });
@@ -209,11 +230,24 @@ impl Trainer {
         if eval_now {
             let seed = self.cfg.seed.wrapping_add(self.iteration);
             let e = self.cfg.eval_episodes;
-            self.learner_return =
-                evaluate(&self.agent, &self.cfg.task, Role::Learner, e, seed, false)
-                    .map(|r| r.mean);
-            self.guider_return =
-                evaluate(&self.agent, &self.cfg.task, Role::Guider, e, seed, false).map(|r| r.mean);
+            self.learner_return = evaluate(
+                &self.agent,
+                self.cfg.task_ref(),
+                Role::Learner,
+                e,
+                seed,
+                false,
+            )
+            .map(|r| r.mean);
+            self.guider_return = evaluate(
+                &self.agent,
+                self.cfg.task_ref(),
+                Role::Guider,
+                e,
+                seed,
+                false,
+            )
+            .map(|r| r.mean);
         } else {
             match spec.behaviour {
                 Role::Learner if behaviour_mean.is_some() => self.learner_return = behaviour_mean,
@@ -222,14 +256,22 @@ impl Trainer {
             }
         }
         let secs = start.elapsed().as_secs_f64();
+        // Throughput counts collection and learning, not evaluation (which
+        // runs extra episodes that are not training steps).
+        let train_secs = t_update;
         Metrics {
+            seconds: Timing {
+                rollout: t_rollout,
+                update: t_update - t_rollout,
+                eval: secs - t_update,
+            },
             iteration: self.iteration,
             env_steps: self.env_steps(),
             learner_return: self.learner_return,
             guider_return: self.guider_return,
             alpha: self.alpha,
-            steps_per_s: if secs > 0.0 {
-                self.cfg.batch() as f64 / secs
+            steps_per_s: if train_secs > 0.0 {
+                self.cfg.batch() as f64 / train_secs
             } else {
                 0.0
             },

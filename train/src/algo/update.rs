@@ -372,7 +372,7 @@ mod tests {
         cfg.vf_coef = 0.0;
         // Separate networks, so "reaches the learner only" has guider-only parameters to check.
         cfg.shared = false;
-        let mut env = env::make("tigerdoor", cfg.num_envs, 1).unwrap();
+        let mut env = env::make("tigerdoor", cfg.num_envs, 1, None).unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let spec = env.spec().clone();
         let mut agent = Agent::new(&spec, &cfg, &mut rng);

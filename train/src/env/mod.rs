@@ -7,6 +7,7 @@
 //! Environments reset themselves when an episode ends and report the final
 //! observation, so a truncated episode can still be bootstrapped.
 
+pub mod physics;
 pub mod tigerdoor;
 
 use nalgebra::DMatrix;
@@ -73,8 +74,8 @@ pub trait VecEnv: Send {
     fn load_state(&mut self, state: &Value) -> Result<(), serde_json::Error>;
 }
 
-/// Tasks by name, with a one-line description each.
-pub const TASKS: [(&str, &str); 2] = [
+/// The didactic tasks, with a one-line description each.
+const DIDACTIC: [(&str, &str); 2] = [
     (
         "tigerdoor",
         "tiger behind one of two doors; listen (−0.1) to learn which, open the right one (+1)",
@@ -85,8 +86,50 @@ pub const TASKS: [(&str, &str); 2] = [
     ),
 ];
 
-/// Builds `num_envs` environments of `task`, seeded from `seed`.
-pub fn make(task: &str, num_envs: usize, seed: u64) -> Option<Box<dyn VecEnv>> {
+/// Every task name with a one-line description: the didactic tasks, then
+/// each simulated task in its five variants.
+pub fn tasks() -> Vec<(String, String)> {
+    let mut out: Vec<(String, String)> = DIDACTIC
+        .iter()
+        .map(|(n, d)| ((*n).to_owned(), (*d).to_owned()))
+        .collect();
+    for info in physics::infos() {
+        for level in physics::Level::ALL {
+            let what = match level {
+                physics::Level::Full => info.description.to_owned(),
+                physics::Level::Stateless => "  … velocities removed".to_owned(),
+                l => format!("  … velocities removed, noise σ {}", l.noise()),
+            };
+            out.push((format!("{}{}", info.name, level.suffix()), what));
+        }
+    }
+    out
+}
+
+/// A task name with its observation-noise override (what building an env needs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskRef<'a> {
+    /// Task name (`gpo tasks`).
+    pub name: &'a str,
+    /// Noise σ replacing the variant's (simulated tasks only).
+    pub noise: Option<f64>,
+}
+
+impl<'a> TaskRef<'a> {
+    /// The task as its variant defines it.
+    pub fn new(name: &'a str) -> Self {
+        TaskRef { name, noise: None }
+    }
+}
+
+/// Whether `task` takes an observation-noise override (the simulated tasks do).
+pub fn accepts_noise(task: &str) -> bool {
+    !DIDACTIC.iter().any(|(n, _)| *n == task)
+}
+
+/// Builds `num_envs` environments of `task`, seeded from `seed`; `noise`
+/// overrides a simulated task's observation noise σ.
+pub fn make(task: &str, num_envs: usize, seed: u64, noise: Option<f64>) -> Option<Box<dyn VecEnv>> {
     match task {
         "tigerdoor" => Some(Box::new(tigerdoor::TigerDoor::new(
             tigerdoor::Variant::Classic,
@@ -98,12 +141,12 @@ pub fn make(task: &str, num_envs: usize, seed: u64) -> Option<Box<dyn VecEnv>> {
             num_envs,
             seed,
         ))),
-        _ => None,
+        _ => physics::make(task, noise, num_envs, seed),
     }
 }
 
 /// The closest known task name to `name` (for "did you mean").
-pub fn suggest(name: &str) -> Option<&'static str> {
+pub fn suggest(name: &str) -> Option<String> {
     fn distance(a: &str, b: &str) -> usize {
         let b: Vec<char> = b.chars().collect();
         let mut prev: Vec<usize> = (0..=b.len()).collect();
@@ -120,9 +163,9 @@ pub fn suggest(name: &str) -> Option<&'static str> {
         }
         prev[b.len()]
     }
-    TASKS
-        .iter()
-        .map(|(t, _)| *t)
+    tasks()
+        .into_iter()
+        .map(|(t, _)| t)
         .min_by_key(|t| distance(name, t))
         .filter(|t| distance(name, t) <= 3)
 }

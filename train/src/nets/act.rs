@@ -60,6 +60,43 @@ impl Act {
         }
     }
 
+    /// `(f(x), f'(x))` with one transcendental evaluation where the two share it.
+    pub fn f_df(self, x: f64) -> (f64, f64) {
+        match self {
+            Act::Silu => {
+                let s = sigmoid(x);
+                let y = x * s;
+                (y, s + y * (1.0 - s))
+            }
+            Act::Sigmoid => {
+                let s = sigmoid(x);
+                (s, s * (1.0 - s))
+            }
+            Act::Tanh => {
+                let t = x.tanh();
+                (t, 1.0 - t * t)
+            }
+            _ => (self.f(x), self.df(x)),
+        }
+    }
+
+    /// `z ← f(z)` and `d ← f'(z)` elementwise (`d` the same length as `z`),
+    /// dispatching once rather than per element.
+    pub fn apply_with_derivative(self, z: &mut [f64], d: &mut [f64]) {
+        fn each(z: &mut [f64], d: &mut [f64], g: impl Fn(f64) -> (f64, f64)) {
+            for (zv, dv) in z.iter_mut().zip(d.iter_mut()) {
+                (*zv, *dv) = g(*zv);
+            }
+        }
+        match self {
+            Act::Silu => each(z, d, |x| Act::Silu.f_df(x)),
+            Act::Tanh => each(z, d, |x| Act::Tanh.f_df(x)),
+            Act::Sigmoid => each(z, d, |x| Act::Sigmoid.f_df(x)),
+            Act::Relu => each(z, d, |x| Act::Relu.f_df(x)),
+            a => each(z, d, |x| a.f_df(x)),
+        }
+    }
+
     /// `f'(x)` (the subgradient 0 at the kinks of ReLU-like functions,
     /// matching the runtime's branch choice there).
     pub fn df(self, x: f64) -> f64 {

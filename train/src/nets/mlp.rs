@@ -1,6 +1,6 @@
 //! Multi-layer perceptron: dense layers with one hidden activation, batched forward and backward.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DMatrixViewMut};
 use rand::Rng;
 use rand_distr_normal::standard_normal;
 use serde::{Deserialize, Serialize};
@@ -36,11 +36,58 @@ pub struct Mlp {
     pub act: Act,
 }
 
-/// What the backward pass needs from the forward pass.
+/// What the backward pass needs from the forward pass: each layer's input
+/// and, for hidden layers, the activation's derivative at its pre-activation
+/// (computed with the activation, so the backward pass needs no `exp`).
 #[derive(Debug, Clone)]
 pub struct MlpCache {
     inputs: Vec<DMatrix<f64>>,
-    pre: Vec<DMatrix<f64>>,
+    dact: Vec<DMatrix<f64>>,
+}
+
+/// Batches at least this wide are split in two halves that run on two rayon
+/// workers. The split depends on the batch width only, never on the number
+/// of threads, so results are identical for any pool size.
+const SPLIT_COLS: usize = 256;
+
+/// Runs `f(first_column, block)` on `m` as one block, or, when it has at
+/// least `SPLIT_COLS` columns, on its two halves in parallel.
+fn in_halves(m: &mut DMatrix<f64>, f: impl Fn(usize, &mut DMatrixViewMut<'_, f64>) + Sync) {
+    let n = m.ncols();
+    if n >= SPLIT_COLS {
+        let h = n / 2;
+        let (mut a, mut b) = m.columns_range_pair_mut(0..h, h..n);
+        rayon::join(|| f(0, &mut a), || f(h, &mut b));
+    } else {
+        let mut all = m.columns_mut(0, n);
+        f(0, &mut all);
+    }
+}
+
+/// `f(first_column, width)` for the halves (see [`in_halves`]), results in order.
+fn halves<T: Send>(n: usize, f: impl Fn(usize, usize) -> T + Sync) -> Vec<T> {
+    if n >= SPLIT_COLS {
+        let h = n / 2;
+        let (a, b) = rayon::join(|| f(0, h), || f(h, n - h));
+        vec![a, b]
+    } else {
+        vec![f(0, n)]
+    }
+}
+
+/// `z = W·x + b` into `z`'s columns `[at, at + width)`.
+fn affine(
+    z: &mut DMatrixViewMut<'_, f64>,
+    w: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    x: &DMatrix<f64>,
+    at: usize,
+) {
+    let width = z.ncols();
+    z.gemm(1.0, w, &x.columns(at, width), 0.0);
+    for mut col in z.column_iter_mut() {
+        col += b.column(0);
+    }
 }
 
 /// An orthogonal `[rows, cols]` matrix scaled by `gain` (Saxe et al.): the QR
@@ -63,12 +110,6 @@ pub fn orthogonal<R: Rng + ?Sized>(
     }
     let q = if rows >= cols { q } else { q.transpose() };
     q * gain
-}
-
-fn add_bias(z: &mut DMatrix<f64>, b: &DMatrix<f64>) {
-    for mut col in z.column_iter_mut() {
-        col += b.column(0);
-    }
 }
 
 impl Mlp {
@@ -113,21 +154,38 @@ impl Mlp {
     pub fn forward(&self, x: &DMatrix<f64>) -> (DMatrix<f64>, MlpCache) {
         let n = self.weights.len();
         let mut inputs = Vec::with_capacity(n);
-        let mut pre = Vec::with_capacity(n);
+        let mut dact = Vec::with_capacity(n);
         let mut cur = x.clone();
         for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
-            let mut z = &w.value * &cur;
-            add_bias(&mut z, &b.value);
-            inputs.push(cur);
+            let cols = cur.ncols();
+            let mut z = DMatrix::zeros(w.value.nrows(), cols);
             if l + 1 < n {
-                let h = z.map(|v| self.act.f(v));
-                pre.push(z);
-                cur = h;
+                let mut d = DMatrix::zeros(w.value.nrows(), cols);
+                let act = self.act;
+                let rows = z.nrows();
+                let run = |zs: &mut [f64], ds: &mut [f64], at: usize| {
+                    let mut view = DMatrixViewMut::from_slice(zs, rows, zs.len() / rows.max(1));
+                    affine(&mut view, &w.value, &b.value, &cur, at);
+                    act.apply_with_derivative(zs, ds);
+                };
+                if cols >= SPLIT_COLS {
+                    let h = cols / 2;
+                    let (za, zb) = z.as_mut_slice().split_at_mut(h * rows);
+                    let (da, db) = d.as_mut_slice().split_at_mut(h * rows);
+                    rayon::join(|| run(za, da, 0), || run(zb, db, h));
+                } else {
+                    run(z.as_mut_slice(), d.as_mut_slice(), 0);
+                }
+                dact.push(d);
             } else {
-                cur = z;
+                in_halves(&mut z, |at, block| {
+                    affine(block, &w.value, &b.value, &cur, at)
+                });
             }
+            inputs.push(cur);
+            cur = z;
         }
-        (cur, MlpCache { inputs, pre })
+        (cur, MlpCache { inputs, dact })
     }
 
     /// Forward pass without a cache (acting, evaluation).
@@ -135,13 +193,15 @@ impl Mlp {
         let n = self.weights.len();
         let mut cur = x.clone();
         for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
-            let mut z = &w.value * &cur;
-            add_bias(&mut z, &b.value);
-            cur = if l + 1 < n {
-                z.map(|v| self.act.f(v))
-            } else {
-                z
-            };
+            let act = self.act;
+            let mut z = DMatrix::zeros(w.value.nrows(), cur.ncols());
+            in_halves(&mut z, |at, block| {
+                affine(block, &w.value, &b.value, &cur, at);
+                if l + 1 < n {
+                    block.apply(|v| *v = act.f(*v));
+                }
+            });
+            cur = z;
         }
         cur
     }
@@ -153,15 +213,29 @@ impl Mlp {
         let mut d = dy.clone();
         for l in (0..n).rev() {
             if l + 1 < n {
-                let act = self.act;
-                d.zip_apply(&cache.pre[l], |g, z| *g *= act.df(z));
+                d.component_mul_assign(&cache.dact[l]);
             }
-            self.weights[l]
-                .grad
-                .gemm(1.0, &d, &cache.inputs[l].transpose(), 1.0);
-            let row_sums = d.column_sum();
-            self.biases[l].grad += row_sums;
-            d = self.weights[l].value.transpose() * &d;
+            let input = &cache.inputs[l];
+            let wt = self.weights[l].value.transpose();
+            let first = l == 0;
+            // Per half: its share of ∂L/∂W (summed below, first half first).
+            let gws = halves(d.ncols(), |at, len| {
+                d.columns(at, len) * input.columns(at, len).transpose()
+            });
+            let mut dx = DMatrix::zeros(wt.nrows(), d.ncols());
+            if !first {
+                in_halves(&mut dx, |at, block| {
+                    block.gemm(1.0, &wt, &d.columns(at, block.ncols()), 0.0);
+                });
+            } else {
+                // Callers rarely need the input gradient: one serial product.
+                dx.gemm(1.0, &wt, &d, 0.0);
+            }
+            self.biases[l].grad += d.column_sum();
+            for gw in gws {
+                self.weights[l].grad += gw;
+            }
+            d = dx;
         }
         d
     }
