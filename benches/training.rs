@@ -1,6 +1,6 @@
-//! Training throughput, learning included: `gpo-clip` vs `ppo-asym` on TigerDoor, in one process.
+//! Training throughput, learning included: `gpo-clip` vs `ppo-asym` on TigerDoor and `cartpole-hard`, in one process.
 //!
-//! `cargo bench --bench training`. The two trainers alternate iteration by
+//! `cargo bench --bench training [-- TASK]`. The two trainers alternate iteration by
 //! iteration, so load from the rest of the machine falls on both alike;
 //! the figure to quote is the ratio of time per environment step.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -10,6 +10,10 @@ use std::time::{Duration, Instant};
 use gpo_train::algo::Algo;
 use gpo_train::config::TrainConfig;
 use gpo_train::trainer::Trainer;
+
+// As the CLI (see src/main.rs).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// Forward + backward of a 2×64 MLP on a 1024-sample minibatch: one batched
 /// pass vs 1024 single-sample passes (what a per-sample loop would cost).
@@ -42,40 +46,68 @@ fn batched_vs_loop() {
     println!("2×64 MLP forward+backward, 1024 samples: batched {batched:?}, per-sample loop {looped:?} ({:.1}× slower)", looped.as_secs_f64() / batched.as_secs_f64());
 }
 
-fn main() {
-    batched_vs_loop();
-    let iterations = 60;
+/// Interleaves `gpo-clip` and `ppo-asym` on `task` (task defaults, no
+/// evaluation) for `iterations` iterations each; prints steps/s, where the
+/// time went, and the ratio of time per env step.
+fn compare(task: &str, iterations: usize) {
     let make = |algo| {
-        let mut c = TrainConfig::defaults("tigerdoor", algo);
+        let mut c = TrainConfig::defaults(task, algo);
         c.total_steps = u64::MAX / 2;
         c.eval_every = 0;
         Trainer::new(c).unwrap()
     };
+    // (algo, trainer, wall time, rollout seconds, update seconds)
     let mut trainers = [
-        (Algo::GpoClip, make(Algo::GpoClip), Duration::ZERO),
-        (Algo::PpoAsym, make(Algo::PpoAsym), Duration::ZERO),
+        (Algo::GpoClip, make(Algo::GpoClip), Duration::ZERO, 0.0, 0.0),
+        (Algo::PpoAsym, make(Algo::PpoAsym), Duration::ZERO, 0.0, 0.0),
     ];
     for _ in 0..iterations {
-        for (_, t, spent) in trainers.iter_mut() {
+        for (_, t, spent, roll, upd) in trainers.iter_mut() {
             let start = Instant::now();
-            t.step();
+            let m = t.step();
             *spent += start.elapsed();
+            *roll += m.seconds.rollout;
+            *upd += m.seconds.update;
         }
     }
-    let rate = |i: usize| {
-        let (_, t, spent): &(Algo, Trainer, Duration) = &trainers[i];
-        t.env_steps() as f64 / spent.as_secs_f64()
-    };
-    for (i, (algo, t, _)) in trainers.iter().enumerate() {
+    let rate = |i: usize| trainers[i].1.env_steps() as f64 / trainers[i].2.as_secs_f64();
+    println!(
+        "{task} ({} hidden, {} envs × {} steps, {} epochs × {} minibatches):",
+        trainers[0]
+            .1
+            .cfg
+            .hidden
+            .iter()
+            .map(|h| h.to_string())
+            .collect::<Vec<_>>()
+            .join("×"),
+        trainers[0].1.cfg.num_envs,
+        trainers[0].1.cfg.unroll,
+        trainers[0].1.cfg.epochs,
+        trainers[0].1.cfg.minibatches
+    );
+    for (i, (algo, t, _, roll, upd)) in trainers.iter().enumerate() {
         println!(
-            "{:<10} {:>8} env steps  {:>9.0} env steps/s",
+            "  {:<10} {:>8} env steps  {:>9.0} env steps/s  (rollout {:.0}%, update {:.0}%)",
             algo.name(),
             t.env_steps(),
-            rate(i)
+            rate(i),
+            100.0 * roll / (roll + upd),
+            100.0 * upd / (roll + upd),
         );
     }
     println!(
-        "time per env step, gpo-clip / ppo-asym: {:.3}",
+        "  time per env step, gpo-clip / ppo-asym: {:.3}",
         rate(1) / rate(0)
     );
+}
+
+fn main() {
+    batched_vs_loop();
+    let filter = std::env::args().nth(1).filter(|a| !a.starts_with('-'));
+    for (task, iterations) in [("tigerdoor", 60), ("cartpole-hard", 60)] {
+        if filter.as_deref().is_none_or(|f| task.contains(f)) {
+            compare(task, iterations);
+        }
+    }
 }

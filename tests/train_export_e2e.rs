@@ -71,3 +71,51 @@ fn exported_learner_acts_as_the_trainer_on_tigerdoor() {
         "listen-then-open episodes give ≥ 2 compared steps each: {compared}"
     );
 }
+
+#[test]
+fn exported_learner_acts_as_the_trainer_on_a_rapier_task() {
+    let task = "cartpole-hard";
+    let mut cfg = TrainConfig::defaults(task, Algo::GpoClip);
+    cfg.total_steps = 20_000;
+    cfg.eval_every = 0;
+    let mut t = Trainer::new(cfg).unwrap();
+    while !t.done() {
+        t.step();
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("checkpoint.json");
+    t.checkpoint().save(&path).unwrap();
+    let model = freeze::freeze_file(&path).unwrap();
+    assert_eq!(model.obs_dim, 2, "positions only: [x, θ]");
+    let interp = RefCell::new(Interpreter::new(&model).unwrap());
+    let worst = RefCell::new(0.0f64);
+    let compared = RefCell::new(0usize);
+    evaluate_with(
+        &t.agent,
+        TaskRef::new(task),
+        Role::Learner,
+        8,
+        3,
+        true,
+        &mut |o, _p, x, active| {
+            for b in (0..o.ncols()).filter(|&b| active[b]) {
+                let obs: Vec<f32> = o.column(b).iter().map(|v| *v as f32).collect();
+                // The trainer's action in force units: tanh of the mode (limits ±1).
+                let want = x[(0, b)].tanh();
+                let Action::Continuous(got) = interp.borrow_mut().act(&obs).unwrap() else {
+                    panic!("continuous head expected");
+                };
+                let err = (f64::from(got[0]) - want).abs();
+                let mut w = worst.borrow_mut();
+                *w = w.max(err);
+                *compared.borrow_mut() += 1;
+            }
+        },
+    )
+    .unwrap();
+    let (worst, compared) = (worst.into_inner(), compared.into_inner());
+    eprintln!("{task}: {compared} steps, worst |Δaction| {worst:.2e}");
+    assert!(compared > 100, "{compared}");
+    // f32 weights against the trainer's f64: a few ULP of an O(1) action.
+    assert!(worst < 1e-5, "worst action difference {worst}");
+}

@@ -321,22 +321,31 @@ fn gradients(
         }
     }
 
-    // Critic.
+    // The critic's pass and the actors' backward passes touch disjoint
+    // parameters: run them on two workers (the order of floating-point work
+    // within each is unchanged, so results do not depend on the pool size).
     let cx = inputs.critic.select_columns(idx.iter());
-    let (v, cache_v) = agent.critic.forward(&cx);
-    let dv = DMatrix::from_fn(1, m, |_, b| cfg.vf_coef * (v[b] - ret[b]) * inv_m);
-    st.value_loss = (0..m).map(|b| 0.5 * (v[b] - ret[b]).powi(2)).sum::<f64>() * inv_m;
-    agent.critic.backward(&cache_v, &dv);
-
-    // Backward through the actors.
-    agent.learner.backward(&cache_pi, &d_pi);
-    if let (Some((_, cache_mu)), Some(d_mu)) = (guider.as_ref(), d_mu.as_ref()) {
-        if agent.shared {
-            agent.learner.backward(cache_mu, d_mu);
-        } else if let Some(g) = agent.guider.as_mut() {
-            g.backward(cache_mu, d_mu);
-        }
-    }
+    let critic = &mut agent.critic;
+    let (learner, guider_net, shared) = (&mut agent.learner, &mut agent.guider, agent.shared);
+    let (value_loss, ()) = rayon::join(
+        || {
+            let (v, cache_v) = critic.forward(&cx);
+            let dv = DMatrix::from_fn(1, m, |_, b| cfg.vf_coef * (v[b] - ret[b]) * inv_m);
+            critic.backward(&cache_v, &dv);
+            (0..m).map(|b| 0.5 * (v[b] - ret[b]).powi(2)).sum::<f64>() * inv_m
+        },
+        || {
+            learner.backward(&cache_pi, &d_pi);
+            if let (Some((_, cache_mu)), Some(d_mu)) = (guider.as_ref(), d_mu.as_ref()) {
+                if shared {
+                    learner.backward(cache_mu, d_mu);
+                } else if let Some(g) = guider_net.as_mut() {
+                    g.backward(cache_mu, d_mu);
+                }
+            }
+        },
+    );
+    st.value_loss = value_loss;
     st
 }
 
