@@ -10,7 +10,11 @@ use gpo_train::config::TrainConfig;
 use gpo_train::trainer::Trainer;
 
 fn config(algo: Algo, seed: u64, iterations: u64) -> TrainConfig {
-    let mut c = TrainConfig::defaults("tigerdoor", algo);
+    config_for("tigerdoor", algo, seed, iterations)
+}
+
+fn config_for(task: &str, algo: Algo, seed: u64, iterations: u64) -> TrainConfig {
+    let mut c = TrainConfig::defaults(task, algo);
     c.seed = seed;
     c.num_envs = 8;
     c.unroll = 16;
@@ -64,6 +68,26 @@ fn training_n_plus_m_equals_n_then_save_load_m() {
             straight == split,
             "{}: resuming changed the run",
             algo.name()
+        );
+    }
+}
+
+#[test]
+fn rapier_runs_resume_bit_exactly_contacts_included() {
+    let dir = tempfile::tempdir().unwrap();
+    for task in ["cartpole-hard", "hopper-hard"] {
+        let (n, m) = (2, 3);
+        let cfg = || config_for(task, Algo::GpoClip, 4, n + m);
+        let straight = run(cfg(), n + m).checkpoint().to_bytes().unwrap();
+        let path = dir.path().join(format!("{task}.json"));
+        run(cfg(), n).checkpoint().save(&path).unwrap();
+        let mut resumed = Trainer::resume(Checkpoint::load(&path).unwrap(), "ckpt").unwrap();
+        for _ in 0..m {
+            resumed.step();
+        }
+        assert!(
+            straight == resumed.checkpoint().to_bytes().unwrap(),
+            "{task}: resuming changed the run"
         );
     }
 }
