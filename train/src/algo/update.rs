@@ -191,22 +191,39 @@ fn gradients(
     agent.zero_grad();
     let mut st = UpdateStats::default();
 
-    // Learner.
+    // Learner and guider. A shared network runs both roles' inputs as one
+    // batch `[learner | guider]` (one pass instead of two); separate
+    // networks run their own.
     let lx = inputs.learner.select_columns(idx.iter());
-    let (p_pi, cache_pi) = agent.learner.forward(&lx);
+    let gx = inputs.guider.as_ref().map(|g| g.select_columns(idx.iter()));
+    let (p_pi, guider, pass) = match gx {
+        Some(gx) if agent.shared => {
+            let (p, cache) = agent.learner.forward(&side_by_side(&lx, &gx));
+            (
+                p.columns(0, m).into_owned(),
+                Some(p.columns(m, m).into_owned()),
+                Pass::Fused(cache),
+            )
+        }
+        gx => {
+            let (p_pi, cache_pi) = agent.learner.forward(&lx);
+            match gx
+                .zip(agent.guider_parts())
+                .map(|(gx, (actor, _))| actor.forward(&gx))
+            {
+                Some((p_mu, cache_mu)) => {
+                    (p_pi, Some(p_mu), Pass::Separate(cache_pi, Some(cache_mu)))
+                }
+                None => (p_pi, None, Pass::Separate(cache_pi, None)),
+            }
+        }
+    };
     let logp_pi = dist.log_prob(&p_pi, &x);
     let mut d_pi = DMatrix::zeros(p_pi.nrows(), m);
 
-    // Guider (a second pass of the shared network, or the separate one).
-    let guider = inputs
-        .guider
-        .as_ref()
-        .zip(agent.guider_parts())
-        .map(|(gx_all, (actor, _))| actor.forward(&gx_all.select_columns(idx.iter())));
-
     // ADVISOR's auxiliary imitation policy and weights w = exp(−α·KL(μ̂ ‖ π_aux)).
     let mut w_bc = vec![1.0; m];
-    if let (Some(aux), Some((p_mu, _))) = (agent.aux.as_mut(), guider.as_ref()) {
+    if let (Some(aux), Some(p_mu)) = (agent.aux.as_mut(), guider.as_ref()) {
         let (p_aux, cache_aux) = aux.forward(&lx);
         let kl_aux = dist.kl(p_mu, &p_aux);
         let (_, g_aux) = dist.kl_grad(p_mu, &p_aux, &vec![inv_m; m]);
@@ -218,8 +235,8 @@ fn gradients(
         st.advisor_w = w_bc.iter().sum::<f64>() * inv_m;
     }
 
-    let mut d_mu = guider.as_ref().map(|(p, _)| DMatrix::zeros(p.nrows(), m));
-    if let (Some((p_mu, _)), Some(d_mu)) = (guider.as_ref(), d_mu.as_mut()) {
+    let mut d_mu = guider.as_ref().map(|p| DMatrix::zeros(p.nrows(), m));
+    if let (Some(p_mu), Some(d_mu)) = (guider.as_ref(), d_mu.as_mut()) {
         let logp_mu = dist.log_prob(p_mu, &x);
         let kl = dist.kl(p_mu, &p_pi);
         st.kl = kl.iter().sum::<f64>() * inv_m;
@@ -309,7 +326,7 @@ fn gradients(
 
     // Entropy bonus on the behaviour policy.
     let behaviour_p = match (spec.behaviour, guider.as_ref()) {
-        (Role::Guider, Some((p, _))) => p,
+        (Role::Guider, Some(p)) => p,
         _ => &p_pi,
     };
     st.entropy = dist.entropy(behaviour_p).iter().sum::<f64>() * inv_m;
@@ -334,19 +351,44 @@ fn gradients(
             critic.backward(&cache_v, &dv);
             (0..m).map(|b| 0.5 * (v[b] - ret[b]).powi(2)).sum::<f64>() * inv_m
         },
-        || {
-            learner.backward(&cache_pi, &d_pi);
-            if let (Some((_, cache_mu)), Some(d_mu)) = (guider.as_ref(), d_mu.as_ref()) {
-                if shared {
-                    learner.backward(cache_mu, d_mu);
-                } else if let Some(g) = guider_net.as_mut() {
-                    g.backward(cache_mu, d_mu);
+        || match pass {
+            Pass::Fused(cache) => {
+                let d = match d_mu.as_ref() {
+                    Some(d_mu) => side_by_side(&d_pi, d_mu),
+                    None => side_by_side(&d_pi, &DMatrix::zeros(d_pi.nrows(), m)),
+                };
+                learner.backward(&cache, &d);
+            }
+            Pass::Separate(cache_pi, cache_mu) => {
+                learner.backward(&cache_pi, &d_pi);
+                if let (Some(cache_mu), Some(d_mu)) = (cache_mu, d_mu.as_ref()) {
+                    if shared {
+                        learner.backward(&cache_mu, d_mu);
+                    } else if let Some(g) = guider_net.as_mut() {
+                        g.backward(&cache_mu, d_mu);
+                    }
                 }
             }
         },
     );
     st.value_loss = value_loss;
     st
+}
+
+/// How the actors' forward passes were run, for their backward passes.
+enum Pass {
+    /// One pass of the shared network over `[learner | guider]` inputs.
+    Fused(crate::agent::ActorCache),
+    /// The learner's pass and, if any, the guider's.
+    Separate(crate::agent::ActorCache, Option<crate::agent::ActorCache>),
+}
+
+/// `[a | b]`: the columns of `a`, then those of `b`.
+fn side_by_side(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    let mut out = DMatrix::zeros(a.nrows(), a.ncols() + b.ncols());
+    out.columns_mut(0, a.ncols()).copy_from(a);
+    out.columns_mut(a.ncols(), b.ncols()).copy_from(b);
+    out
 }
 
 fn behaviour_stats(st: &mut UpdateStats, logp: &[f64], logp_b: &[f64], eps: f64) {
