@@ -51,14 +51,8 @@ fn main() {
         "{:<26} {:>14} {:>18} {:>7}",
         "task", "1 world (µs)", "64 worlds, 2 thr/s", "ratio"
     );
-    for task in [
-        "cartpole-hard",
-        "inverted-double-pendulum-hard",
-        "reacher-hard",
-        "swimmer-hard",
-        "hopper-hard",
-        "walker2d-hard",
-    ] {
+    for info in gpo_train::env::physics::infos() {
+        let task = &format!("{}-hard", info.name);
         let one = rate(task, 1, 1, min);
         let batch = rate(task, 64, 2, min);
         println!(

@@ -11,10 +11,12 @@ use gpo_train::env::TaskRef;
 use gpo_train::eval::evaluate_with;
 use gpo_train::trainer::Trainer;
 
-fn train_export_compare(task: &str, steps: u64) -> (usize, f64) {
+/// Trains GPO-clip on `task` for `steps` (seed 5), saves the checkpoint and freezes it.
+fn train_and_freeze(task: &str, steps: u64) -> (Trainer, gpo_export::model::Model) {
     let mut cfg = TrainConfig::defaults(task, Algo::GpoClip);
     cfg.total_steps = steps;
     cfg.seed = 5;
+    cfg.eval_every = 0;
     let mut t = Trainer::new(cfg).unwrap();
     while !t.done() {
         t.step();
@@ -23,6 +25,11 @@ fn train_export_compare(task: &str, steps: u64) -> (usize, f64) {
     let path = dir.path().join("checkpoint.json");
     t.checkpoint().save(&path).unwrap();
     let model = freeze::freeze_file(&path).unwrap();
+    (t, model)
+}
+
+fn train_export_compare(task: &str, steps: u64) -> (usize, f64) {
+    let (t, model) = train_and_freeze(task, steps);
     assert_eq!(
         model.obs_dim, t.spec.obs_dim,
         "the frozen learner reads the raw observation only"
@@ -75,17 +82,7 @@ fn exported_learner_acts_as_the_trainer_on_tigerdoor() {
 #[test]
 fn exported_learner_acts_as_the_trainer_on_a_rapier_task() {
     let task = "cartpole-hard";
-    let mut cfg = TrainConfig::defaults(task, Algo::GpoClip);
-    cfg.total_steps = 20_000;
-    cfg.eval_every = 0;
-    let mut t = Trainer::new(cfg).unwrap();
-    while !t.done() {
-        t.step();
-    }
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("checkpoint.json");
-    t.checkpoint().save(&path).unwrap();
-    let model = freeze::freeze_file(&path).unwrap();
+    let (t, model) = train_and_freeze(task, 20_000);
     assert_eq!(model.obs_dim, 2, "positions only: [x, θ]");
     let interp = RefCell::new(Interpreter::new(&model).unwrap());
     let worst = RefCell::new(0.0f64);

@@ -146,18 +146,17 @@ fn rollout_digest(task: &str, threads: usize, seed: u64) -> String {
     })
 }
 
-const TASKS: [&str; 6] = [
-    "cartpole-hard",
-    "inverted-double-pendulum-hard",
-    "reacher-hard",
-    "swimmer-hard",
-    "hopper-hard",
-    "walker2d-hard",
-];
+/// The `-hard` variant of every simulated task.
+fn hard_tasks() -> Vec<String> {
+    env::physics::infos()
+        .iter()
+        .map(|i| format!("{}-hard", i.name))
+        .collect()
+}
 
 #[test]
 fn stepping_is_identical_on_one_and_two_threads() {
-    for task in TASKS {
+    for task in &hard_tasks() {
         assert_eq!(
             rollout_digest(task, 1, 3),
             rollout_digest(task, 2, 3),
@@ -211,7 +210,7 @@ fn seeded_rollouts_match_their_golden_digests() {
 
 #[test]
 fn saved_state_resumes_bit_exactly_and_other_seeds_differ() {
-    for task in TASKS {
+    for task in &hard_tasks() {
         let mut a = env::make(task, 3, 5, Some(0.2)).unwrap();
         let dim = a.spec().obs_dim;
         let acts =
