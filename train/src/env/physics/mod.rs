@@ -308,6 +308,9 @@ impl<S: Sim> VecEnv for PhysicsEnv<S> {
             .slots
             .par_iter_mut()
             .enumerate()
+            // Whole blocks of worlds per task: one world's step (4–40 µs) is
+            // too small to hand out alone.
+            .with_min_len(8)
             .map(|(j, slot)| {
                 let a: Vec<f64> = actions.column(j).iter().copied().collect();
                 slot.advance(&a, view)
