@@ -200,7 +200,7 @@ impl Trainer {
     pub fn step(&mut self) -> Metrics {
         let start = Instant::now();
         let spec = self.cfg.algo.spec();
-        let rollout = crate::rollout::collect(
+        let mut rollout = crate::rollout::collect(
             &self.agent,
             self.env.as_mut(),
             spec.behaviour,
@@ -208,7 +208,6 @@ impl Trainer {
             &mut self.rng,
             &mut self.running,
         );
-        let mut rollout = rollout;
         rollout.rewards *= self.cfg.reward_scale;
         let t_rollout = start.elapsed().as_secs_f64();
         let stats = update(

@@ -141,7 +141,7 @@ pub fn make(task: &str, num_envs: usize, seed: u64, noise: Option<f64>) -> Optio
             num_envs,
             seed,
         ))),
-        _ => physics::make(task, noise, num_envs, seed),
+        _ => physics::make(task, num_envs, seed, noise),
     }
 }
 

@@ -217,20 +217,14 @@ impl Mlp {
             }
             let input = &cache.inputs[l];
             let wt = self.weights[l].value.transpose();
-            let first = l == 0;
             // Per half: its share of ∂L/∂W (summed below, first half first).
             let gws = halves(d.ncols(), |at, len| {
                 d.columns(at, len) * input.columns(at, len).transpose()
             });
             let mut dx = DMatrix::zeros(wt.nrows(), d.ncols());
-            if !first {
-                in_halves(&mut dx, |at, block| {
-                    block.gemm(1.0, &wt, &d.columns(at, block.ncols()), 0.0);
-                });
-            } else {
-                // Callers rarely need the input gradient: one serial product.
-                dx.gemm(1.0, &wt, &d, 0.0);
-            }
+            in_halves(&mut dx, |at, block| {
+                block.gemm(1.0, &wt, &d.columns(at, block.ncols()), 0.0);
+            });
             self.biases[l].grad += d.column_sum();
             for gw in gws {
                 self.weights[l].grad += gw;

@@ -231,11 +231,11 @@ impl<S: Sim> Slot<S> {
 
 /// What the learner is shown.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct View {
+struct View {
     /// Velocities included.
-    pub velocities: bool,
+    velocities: bool,
     /// Noise σ.
-    pub noise: f64,
+    noise: f64,
 }
 
 /// A batch of independent worlds of one task.
@@ -277,11 +277,6 @@ impl<S: Sim> PhysicsEnv<S> {
             view,
             slots,
         }
-    }
-
-    /// The learner's view (velocities, noise).
-    pub fn view(&self) -> View {
-        self.view
     }
 }
 
@@ -394,7 +389,7 @@ pub fn infos() -> [&'static SimInfo; 6] {
 }
 
 /// Builds `num_envs` worlds of `task` (any variant name), or `None`.
-pub fn make(task: &str, noise: Option<f64>, num_envs: usize, seed: u64) -> Option<Box<dyn VecEnv>> {
+pub fn make(task: &str, num_envs: usize, seed: u64, noise: Option<f64>) -> Option<Box<dyn VecEnv>> {
     let (base, level) = Level::split(task);
     fn boxed<S: Sim>(l: Level, n: Option<f64>, b: usize, s: u64) -> Option<Box<dyn VecEnv>> {
         Some(Box::new(PhysicsEnv::<S>::new(l, n, b, s)))
