@@ -28,6 +28,9 @@ pub struct EnvSpec {
     pub action: ActionSpace,
     /// Steps after which an episode is truncated.
     pub max_steps: usize,
+    /// Simulated seconds per step (logs' `log_time`); 1 for the didactic
+    /// tasks, which have no physical time.
+    pub dt: f64,
 }
 
 impl EnvSpec {

@@ -73,6 +73,7 @@ impl TigerDoor {
                 state_dim: 2,
                 action: ActionSpace::Discrete { n: 3 },
                 max_steps: MAX_STEPS,
+                dt: 1.0,
             },
             Variant::Alt => EnvSpec {
                 name: "tigerdoor-alt".into(),
@@ -80,6 +81,7 @@ impl TigerDoor {
                 state_dim: 2,
                 action: ActionSpace::Discrete { n: 2 },
                 max_steps: 1,
+                dt: 1.0,
             },
         };
         let doors = (0..num_envs)

@@ -40,6 +40,7 @@ const INFO: SimInfo = SimInfo {
     action_dim: 1,
     limit: 1.0,
     max_steps: 500,
+    dt: DT,
 };
 
 /// One cart-pole world.

@@ -46,6 +46,7 @@ const INFO: SimInfo = SimInfo {
     action_dim: 1,
     limit: 1.0,
     max_steps: 1000,
+    dt: DT,
 };
 
 /// One double-pendulum world.

@@ -38,6 +38,7 @@ const INFO: SimInfo = SimInfo {
     action_dim: 3,
     limit: 1.0,
     max_steps: 1000,
+    dt: DT,
 };
 
 /// A MuJoCo capsule body of a planar walker: `half` is its half segment,

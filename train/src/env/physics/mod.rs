@@ -54,6 +54,8 @@ pub struct SimInfo {
     pub limit: f64,
     /// Episode length before truncation.
     pub max_steps: usize,
+    /// Control period (s): simulated time per environment step.
+    pub dt: f64,
 }
 
 /// One simulated environment instance.
@@ -273,6 +275,7 @@ impl<S: Sim> PhysicsEnv<S> {
                     high: vec![info.limit as f32; info.action_dim],
                 },
                 max_steps: info.max_steps,
+                dt: info.dt,
             },
             view,
             slots,

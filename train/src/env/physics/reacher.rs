@@ -39,6 +39,7 @@ const INFO: SimInfo = SimInfo {
     action_dim: 2,
     limit: 1.0,
     max_steps: 50,
+    dt: 0.02,
 };
 
 /// One reacher world.

@@ -46,6 +46,7 @@ const INFO: SimInfo = SimInfo {
     action_dim: 2,
     limit: 1.0,
     max_steps: 1000,
+    dt: DT,
 };
 
 /// One swimmer world.

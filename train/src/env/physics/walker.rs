@@ -49,6 +49,7 @@ const INFO: SimInfo = SimInfo {
     action_dim: 6,
     limit: 1.0,
     max_steps: 1000,
+    dt: DT,
 };
 
 /// One walker world.

@@ -1,0 +1,19 @@
+//! `run.mcap`: the step log that `gpo rollout` writes and `gpo verify replay` reads.
+//!
+//! One channel, [`step::TOPIC`], with `jsonschema` + `json` messages (or the
+//! compact binary encoding), `log_time` in simulated nanoseconds, and a `gpo`
+//! metadata record ([`meta::LogMeta`]). Readers accept both encodings.
+
+pub mod container;
+pub mod error;
+pub mod meta;
+pub mod reader;
+pub mod step;
+pub mod writer;
+
+pub use container::ReadOptions;
+pub use error::LogError;
+pub use meta::{ActionKind, Driving, LogMeta, Reference};
+pub use reader::{read_log, read_log_bytes, Log, Partial};
+pub use step::Step;
+pub use writer::{Compression, Encoding, LogWriter, WriterOptions};
