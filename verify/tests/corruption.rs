@@ -180,3 +180,71 @@ fn ten_thousand_damaged_variants_never_read_wrong() {
     // Truncations must be recognised as such, not as generic corruption.
     assert!(c.truncated_errors > 2_500, "{c:?}");
 }
+
+/// A gpo log written with mcap's own writer at the given chunking.
+fn write_with(opts: mcap::WriteOptions, s: &[Step]) -> Vec<u8> {
+    use gpo_verify::log::step::{encode_json, JSON_SCHEMA, SCHEMA_NAME, TOPIC};
+    let mut buf = std::io::Cursor::new(Vec::new());
+    {
+        let mut w = mcap::Writer::with_options(&mut buf, opts).unwrap();
+        let schema = w.add_schema(SCHEMA_NAME, "jsonschema", JSON_SCHEMA.as_bytes()).unwrap();
+        let ch = w.add_channel(schema, TOPIC, "json", &Default::default()).unwrap();
+        w.write_metadata(&mcap::records::Metadata {
+            name: "gpo".into(),
+            metadata: meta().to_map(),
+        })
+        .unwrap();
+        for (i, x) in s.iter().enumerate() {
+            let h = mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: i as u32,
+                log_time: x.log_time,
+                publish_time: x.log_time,
+            };
+            w.write_to_known_channel(&h, &encode_json(x)).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    buf.into_inner()
+}
+
+/// Cutting a file at every byte returns exactly the steps whose top-level
+/// record (message, or the chunk holding it) ended before the cut.
+#[test]
+fn truncation_at_every_byte_returns_every_complete_record() {
+    use gpo_verify::log::container::scan;
+    use mcap::records::Record;
+    let s = steps(40);
+    let files = [
+        write_with(mcap::WriteOptions::new().use_chunks(false), &s),
+        write_with(mcap::WriteOptions::new().compression(None).chunk_size(Some(600)), &s),
+        write_with(mcap::WriteOptions::new().chunk_size(Some(900)), &s),
+    ];
+    for bytes in &files {
+        let full = scan(bytes, ReadOptions::default());
+        assert!(full.error.is_none());
+        let mut starts: Vec<u64> = full.records.iter().map(|(o, _)| *o).collect();
+        starts.dedup();
+        let end_of = |o: u64| starts.iter().copied().find(|x| *x > o).unwrap_or(bytes.len() as u64);
+        let message_ends: Vec<u64> = full
+            .records
+            .iter()
+            .filter(|(_, r)| matches!(r, Record::Message { .. }))
+            .map(|(o, _)| end_of(*o))
+            .collect();
+        assert_eq!(message_ends.len(), 40);
+        for cut in 0..bytes.len() {
+            let p = read_log_bytes(&bytes[..cut], Path::new("cut.mcap"), ReadOptions::default());
+            let want = message_ends.iter().filter(|e| **e <= cut as u64).count();
+            assert_eq!(p.steps.len(), want, "cut at {cut} of {}", bytes.len());
+            assert_eq!(p.steps[..], s[..want]);
+            match p.error {
+                Some(LogError::Truncated { offset, len, .. }) => {
+                    assert!(offset as usize <= cut && len as usize == cut, "cut {cut}: offset {offset}");
+                }
+                other => panic!("cut at {cut}: {other:?}"),
+            }
+        }
+        assert!(read_log_bytes(bytes, Path::new("whole.mcap"), ReadOptions::default()).error.is_none());
+    }
+}

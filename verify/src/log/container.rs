@@ -77,6 +77,24 @@ pub struct Scan {
     pub error: Option<ScanError>,
 }
 
+impl Scan {
+    /// The messages stably sorted by `log_time` (ties keep file order), as an
+    /// indexed reader delivers them.
+    pub fn messages_by_time(&self) -> Vec<&Record<'static>> {
+        let mut m: Vec<&Record<'static>> = self
+            .records
+            .iter()
+            .map(|(_, r)| r)
+            .filter(|r| matches!(r, Record::Message { .. }))
+            .collect();
+        m.sort_by_key(|r| match r {
+            Record::Message { header, .. } => header.log_time,
+            _ => 0,
+        });
+        m
+    }
+}
+
 const MAGIC_LEN: u64 = 8;
 
 /// Reads every record of `bytes` (a whole MCAP file).
