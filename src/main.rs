@@ -29,8 +29,13 @@ enum Command {
     Train(commands::train::TrainArgs),
     /// Evaluate a checkpoint's learner and guider.
     Eval(commands::train::EvalArgs),
+    /// Record the frozen learner acting in simulation to an MCAP log.
+    Rollout(commands::rollout::RolloutArgs),
     /// Freeze a checkpoint's learner and generate a `no_std` controller crate.
     Export(commands::export::ExportArgs),
+    /// Check an exported controller: replay logs through it.
+    #[command(subcommand)]
+    Verify(commands::verify::VerifyCommand),
     /// List the tasks.
     Tasks,
     /// List the algorithms.
@@ -42,7 +47,9 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Train(args) => commands::train::run(&args),
         Command::Eval(args) => commands::train::eval(&args),
+        Command::Rollout(args) => commands::rollout::run(&args),
         Command::Export(args) => commands::export::run(&args),
+        Command::Verify(cmd) => commands::verify::run(&cmd),
         Command::Tasks => Ok(commands::train::tasks()),
         Command::Algos => Ok(commands::train::algos()),
     };

@@ -6,3 +6,4 @@
 //!   generated crate and reports the first divergence.
 
 pub mod log;
+pub mod replay;

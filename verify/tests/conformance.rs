@@ -48,7 +48,10 @@ fn rec(kind: &str, mut fields: Vec<(&str, Value)>) -> Value {
 /// the streamed expectation omits.
 fn to_json(r: &Record<'_>) -> Option<Value> {
     Some(match r {
-        Record::Header(h) => rec("Header", vec![("library", s(&h.library)), ("profile", s(&h.profile))]),
+        Record::Header(h) => rec(
+            "Header",
+            vec![("library", s(&h.library)), ("profile", s(&h.profile))],
+        ),
         Record::Footer(f) => rec(
             "Footer",
             vec![
@@ -137,10 +140,17 @@ fn to_json(r: &Record<'_>) -> Option<Value> {
                 ("schema_count", s(st.schema_count)),
             ],
         ),
-        Record::Metadata(m) => rec("Metadata", vec![("metadata", map(&m.metadata)), ("name", s(&m.name))]),
+        Record::Metadata(m) => rec(
+            "Metadata",
+            vec![("metadata", map(&m.metadata)), ("name", s(&m.name))],
+        ),
         Record::MetadataIndex(m) => rec(
             "MetadataIndex",
-            vec![("length", s(m.length)), ("name", s(&m.name)), ("offset", s(m.offset))],
+            vec![
+                ("length", s(m.length)),
+                ("name", s(&m.name)),
+                ("offset", s(m.offset)),
+            ],
         ),
         Record::SummaryOffset(o) => rec(
             "SummaryOffset",
@@ -178,8 +188,17 @@ fn indexed(records: &[Value]) -> Value {
         Value::Array(m.into_values().collect())
     };
     let mut messages: Vec<&Value> = records.iter().filter(|r| r["type"] == "Message").collect();
-    messages.sort_by_key(|r| field(r, "log_time").as_str().unwrap().parse::<u64>().unwrap());
-    let stats: Vec<&Value> = records.iter().filter(|r| r["type"] == "Statistics").collect();
+    messages.sort_by_key(|r| {
+        field(r, "log_time")
+            .as_str()
+            .unwrap()
+            .parse::<u64>()
+            .unwrap()
+    });
+    let stats: Vec<&Value> = records
+        .iter()
+        .filter(|r| r["type"] == "Statistics")
+        .collect();
     json!({"schemas": by_id("Schema"), "channels": by_id("Channel"), "messages": messages, "statistics": stats})
 }
 
@@ -195,7 +214,8 @@ fn conformance_corpus_streamed_and_time_ordered() {
     assert_eq!(files.len(), 416, "the corpus has 416 variants");
     let mut failures = Vec::new();
     for path in &files {
-        let expected: Value = serde_json::from_slice(&std::fs::read(path.with_extension("json")).unwrap()).unwrap();
+        let expected: Value =
+            serde_json::from_slice(&std::fs::read(path.with_extension("json")).unwrap()).unwrap();
         let expected = expected["records"].as_array().unwrap().clone();
         let out = scan(&std::fs::read(path).unwrap(), ReadOptions::default());
         if let Some(e) = out.error {
@@ -208,10 +228,19 @@ fn conformance_corpus_streamed_and_time_ordered() {
             continue;
         }
         // The time-ordered view a replay uses must match the indexed expectation.
-        let ordered: Vec<Value> = out.messages_by_time().iter().filter_map(|r| to_json(r)).collect();
+        let ordered: Vec<Value> = out
+            .messages_by_time()
+            .iter()
+            .filter_map(|r| to_json(r))
+            .collect();
         if Value::Array(ordered) != indexed(&expected)["messages"] {
             failures.push(format!("{}: time-ordered messages differ", path.display()));
         }
     }
-    assert!(failures.is_empty(), "{} of 416 failed:\n{}", failures.len(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} of 416 failed:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
 }

@@ -187,8 +187,12 @@ fn write_with(opts: mcap::WriteOptions, s: &[Step]) -> Vec<u8> {
     let mut buf = std::io::Cursor::new(Vec::new());
     {
         let mut w = mcap::Writer::with_options(&mut buf, opts).unwrap();
-        let schema = w.add_schema(SCHEMA_NAME, "jsonschema", JSON_SCHEMA.as_bytes()).unwrap();
-        let ch = w.add_channel(schema, TOPIC, "json", &Default::default()).unwrap();
+        let schema = w
+            .add_schema(SCHEMA_NAME, "jsonschema", JSON_SCHEMA.as_bytes())
+            .unwrap();
+        let ch = w
+            .add_channel(schema, TOPIC, "json", &Default::default())
+            .unwrap();
         w.write_metadata(&mcap::records::Metadata {
             name: "gpo".into(),
             metadata: meta().to_map(),
@@ -217,7 +221,12 @@ fn truncation_at_every_byte_returns_every_complete_record() {
     let s = steps(40);
     let files = [
         write_with(mcap::WriteOptions::new().use_chunks(false), &s),
-        write_with(mcap::WriteOptions::new().compression(None).chunk_size(Some(600)), &s),
+        write_with(
+            mcap::WriteOptions::new()
+                .compression(None)
+                .chunk_size(Some(600)),
+            &s,
+        ),
         write_with(mcap::WriteOptions::new().chunk_size(Some(900)), &s),
     ];
     for bytes in &files {
@@ -225,7 +234,13 @@ fn truncation_at_every_byte_returns_every_complete_record() {
         assert!(full.error.is_none());
         let mut starts: Vec<u64> = full.records.iter().map(|(o, _)| *o).collect();
         starts.dedup();
-        let end_of = |o: u64| starts.iter().copied().find(|x| *x > o).unwrap_or(bytes.len() as u64);
+        let end_of = |o: u64| {
+            starts
+                .iter()
+                .copied()
+                .find(|x| *x > o)
+                .unwrap_or(bytes.len() as u64)
+        };
         let message_ends: Vec<u64> = full
             .records
             .iter()
@@ -240,11 +255,18 @@ fn truncation_at_every_byte_returns_every_complete_record() {
             assert_eq!(p.steps[..], s[..want]);
             match p.error {
                 Some(LogError::Truncated { offset, len, .. }) => {
-                    assert!(offset as usize <= cut && len as usize == cut, "cut {cut}: offset {offset}");
+                    assert!(
+                        offset as usize <= cut && len as usize == cut,
+                        "cut {cut}: offset {offset}"
+                    );
                 }
                 other => panic!("cut at {cut}: {other:?}"),
             }
         }
-        assert!(read_log_bytes(bytes, Path::new("whole.mcap"), ReadOptions::default()).error.is_none());
+        assert!(
+            read_log_bytes(bytes, Path::new("whole.mcap"), ReadOptions::default())
+                .error
+                .is_none()
+        );
     }
 }

@@ -91,10 +91,15 @@ impl LogWriter {
             Some(p) if !p.as_os_str().is_empty() => p,
             _ => Path::new("."),
         };
-        let tmp = tempfile::Builder::new()
-            .prefix(".gpo-log-")
-            .tempfile_in(dir)
-            .map_err(io)?;
+        let mut builder = tempfile::Builder::new();
+        builder.prefix(".gpo-log-");
+        // A log is an ordinary file: 0666 less the umask, not tempfile's 0600.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            builder.permissions(std::fs::Permissions::from_mode(0o666));
+        }
+        let tmp = builder.tempfile_in(dir).map_err(io)?;
         let file = tmp.as_file().try_clone().map_err(io)?;
         let compression = match opts.compression {
             Compression::None => None,

@@ -1,0 +1,135 @@
+//! `gpo verify replay`: does the exported controller act as the log says it should?
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+
+use gpo_export::model::Model;
+use gpo_verify::log::{read_log, Reference};
+use gpo_verify::replay::harness::CrateController;
+use gpo_verify::replay::{replay, Controller, InterpreterController, Report, Tolerance};
+
+/// `gpo verify` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum VerifyCommand {
+    /// Replay a log's observations through a controller and compare its actions with the log's.
+    Replay(ReplayArgs),
+}
+
+/// Arguments of `gpo verify replay`.
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("controller").required(true).args(["model", "crate_dir"])))]
+pub struct ReplayArgs {
+    /// The log (from `gpo rollout`, or any MCAP in the `/gpo/step` format).
+    #[arg(long, value_name = "FILE")]
+    log: PathBuf,
+    /// Check a frozen `model.json` through the interpreter.
+    #[arg(long, value_name = "FILE")]
+    model: Option<PathBuf>,
+    /// Check a generated crate (`gpo export`'s output directory), compiled into a harness with cargo.
+    #[arg(long = "crate", value_name = "DIR")]
+    crate_dir: Option<PathBuf>,
+    /// `exact`, or bounds such as `abs=1e-5,rel=1e-4,ulp=4` (any one suffices). Default: exact for
+    /// logs marked as bit-exact references, `abs=1e-4,rel=1e-4` for others.
+    #[arg(long, value_name = "SPEC")]
+    tolerance: Option<String>,
+    /// Also write the report as JSON.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Also write the report as JUnit XML (one test case).
+    #[arg(long, value_name = "FILE")]
+    junit: Option<PathBuf>,
+}
+
+/// Parses `--tolerance`.
+fn parse_tolerance(spec: &str) -> Result<Tolerance> {
+    if spec == "exact" {
+        return Ok(Tolerance::Exact);
+    }
+    let (mut abs, mut rel, mut ulp) = (0.0, 0.0, 0u32);
+    for part in spec.split(',') {
+        let (k, v) = part.split_once('=').with_context(|| {
+            format!("--tolerance: {part:?} is not KEY=VALUE (keys abs, rel, ulp; or `exact`)")
+        })?;
+        let bad = || format!("--tolerance: {k}={v:?} is not a non-negative number");
+        match k.trim() {
+            "abs" => {
+                abs = v
+                    .trim()
+                    .parse()
+                    .ok()
+                    .filter(|x: &f64| *x >= 0.0)
+                    .with_context(bad)?
+            }
+            "rel" => {
+                rel = v
+                    .trim()
+                    .parse()
+                    .ok()
+                    .filter(|x: &f64| *x >= 0.0)
+                    .with_context(bad)?
+            }
+            "ulp" => ulp = v.trim().parse().ok().with_context(bad)?,
+            other => bail!("--tolerance: unknown key {other:?} (abs, rel, ulp; or `exact`)"),
+        }
+    }
+    Ok(Tolerance::Within { abs, rel, ulp })
+}
+
+/// `gpo verify …`.
+pub fn run(cmd: &VerifyCommand) -> Result<ExitCode> {
+    match cmd {
+        VerifyCommand::Replay(args) => run_replay(args),
+    }
+}
+
+fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
+    let given = args.tolerance.as_deref().map(parse_tolerance).transpose()?;
+    let log = read_log(&args.log)?;
+    let mut ctrl: Box<dyn Controller> = match (&args.model, &args.crate_dir) {
+        (Some(m), _) => Box::new(InterpreterController::new(
+            &Model::load(m)?,
+            &m.display().to_string(),
+        )?),
+        (None, Some(dir)) => {
+            eprintln!("building the replay harness for {} …", dir.display());
+            Box::new(CrateController::build(dir)?)
+        }
+        (None, None) => bail!("give --model or --crate"),
+    };
+    let (tol, reason) = match (given, log.meta.reference) {
+        (Some(t), _) => (t, "given with --tolerance".to_string()),
+        (None, Reference::BitExact) => {
+            (Tolerance::Exact, "the log is a bit-exact reference".into())
+        }
+        (None, Reference::External) => (
+            Tolerance::EXTERNAL,
+            "the default for logs whose actions came from outside gpo-runtime".into(),
+        ),
+    };
+    let mut report = replay(&log.steps, Some(&log.meta.model_sha256), ctrl.as_mut(), tol)?;
+    report.log = args.log.display().to_string();
+    report.tolerance_reason = reason;
+    finish(&report, args.json.as_ref(), args.junit.as_ref())
+}
+
+/// Prints the report, writes the requested files, and picks the exit code.
+fn finish(report: &Report, json: Option<&PathBuf>, junit: Option<&PathBuf>) -> Result<ExitCode> {
+    println!("{report}");
+    if let Some(p) = json {
+        Report::write(p, &report.to_json())
+            .with_context(|| format!("{}: writing the JSON report", p.display()))?;
+    }
+    if let Some(p) = junit {
+        let xml = report.to_junit().map_err(anyhow::Error::msg)?;
+        Report::write(p, &xml)
+            .with_context(|| format!("{}: writing the JUnit report", p.display()))?;
+    }
+    Ok(if report.passed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}

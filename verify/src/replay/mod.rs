@@ -1,0 +1,159 @@
+//! Replay: a log's observations through a controller, compared action by action with what the log recorded.
+//!
+//! Controllers are the interpreter on a `model.json` ([`InterpreterController`])
+//! or a generated crate compiled into a small harness ([`harness::CrateController`]),
+//! so the code that goes into firmware is the code that is checked. Recurrent
+//! controllers are reset wherever an episode starts (`step == 0` or a new
+//! `episode` value).
+
+pub mod harness;
+pub mod report;
+pub mod tolerance;
+
+use std::path::PathBuf;
+
+use gpo_export::interp::Interpreter;
+use gpo_export::model::Model;
+
+use crate::log::{LogError, Step};
+pub use report::{ChannelStats, Divergence, Report};
+pub use tolerance::{ulps, Tolerance};
+
+/// Why a replay could not run (a mismatch is not an error: it is a failing [`Report`]).
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The log could not be read.
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// The model could not be loaded or run.
+    #[error(transparent)]
+    Export(#[from] gpo_export::ExportError),
+    /// The log and the controller disagree on a length.
+    #[error("{what}: the log has {log}, the controller {controller} ({source_name})")]
+    Shape {
+        /// What is being compared, e.g. `obs_dim`.
+        what: String,
+        /// The log's value.
+        log: usize,
+        /// The controller's value.
+        controller: usize,
+        /// Which controller.
+        source_name: String,
+    },
+    /// Building or running the generated crate's harness failed.
+    #[error("{}: {reason}", dir.display())]
+    Harness {
+        /// The generated crate.
+        dir: PathBuf,
+        /// What went wrong, with cargo's or the harness's output.
+        reason: String,
+    },
+}
+
+/// Something that maps the observations of a log to actions.
+pub trait Controller {
+    /// What it is, for reports (e.g. `model.json via the interpreter`).
+    fn describe(&self) -> String;
+    /// Observation length.
+    fn obs_dim(&self) -> usize;
+    /// Action length (1 for a discrete controller: the index).
+    fn action_dim(&self) -> usize;
+    /// sha256 of the model it runs, if known.
+    fn model_sha256(&self) -> Option<String>;
+    /// Actions for every step, resetting where `starts[i]` is set.
+    fn run(&mut self, obs: &[&[f32]], starts: &[bool]) -> Result<Vec<Vec<f32>>, ReplayError>;
+}
+
+/// Where episodes start: the first step, every `step == 0`, every change of `episode`.
+pub fn episode_starts(steps: &[Step]) -> Vec<bool> {
+    steps
+        .iter()
+        .enumerate()
+        .map(|(i, s)| i == 0 || s.step == 0 || s.episode != steps[i - 1].episode)
+        .collect()
+}
+
+/// A `model.json` run through `gpo-export`'s interpreter.
+#[derive(Debug)]
+pub struct InterpreterController {
+    interp: Interpreter,
+    sha256: String,
+    name: String,
+}
+
+impl InterpreterController {
+    /// Wraps a loaded model; `name` is what reports call it.
+    pub fn new(model: &Model, name: &str) -> Result<Self, ReplayError> {
+        Ok(InterpreterController {
+            interp: Interpreter::new(model).map_err(gpo_export::ExportError::from)?,
+            sha256: model.sha256()?,
+            name: name.to_string(),
+        })
+    }
+}
+
+impl Controller for InterpreterController {
+    fn describe(&self) -> String {
+        format!("{} through gpo-export's interpreter", self.name)
+    }
+    fn obs_dim(&self) -> usize {
+        self.interp.obs_dim()
+    }
+    fn action_dim(&self) -> usize {
+        match self.interp.head() {
+            gpo_export::model::ActionHead::CategoricalArgmax { .. } => 1,
+            h => h.input_dim(),
+        }
+    }
+    fn model_sha256(&self) -> Option<String> {
+        Some(self.sha256.clone())
+    }
+    fn run(&mut self, obs: &[&[f32]], starts: &[bool]) -> Result<Vec<Vec<f32>>, ReplayError> {
+        let mut out = Vec::with_capacity(obs.len());
+        for (o, start) in obs.iter().zip(starts) {
+            if *start {
+                self.interp.reset();
+            }
+            let a = self.interp.act(o).map_err(gpo_export::ExportError::from)?;
+            out.push(a.to_vec());
+        }
+        Ok(out)
+    }
+}
+
+/// Replays `steps` through `ctrl` and compares with `tol` (discrete actions
+/// are always compared exactly). `log_sha256` is the model hash the log names.
+pub fn replay(
+    steps: &[Step],
+    log_sha256: Option<&str>,
+    ctrl: &mut dyn Controller,
+    tol: Tolerance,
+) -> Result<Report, ReplayError> {
+    let shape = |what: &str, log: usize, controller: usize| {
+        if log == controller {
+            Ok(())
+        } else {
+            Err(ReplayError::Shape {
+                what: what.into(),
+                log,
+                controller,
+                source_name: ctrl.describe(),
+            })
+        }
+    };
+    if let Some(first) = steps.first() {
+        shape("obs_dim", first.obs.len(), ctrl.obs_dim())?;
+        shape("action_dim", first.action.len(), ctrl.action_dim())?;
+    }
+    let obs: Vec<&[f32]> = steps.iter().map(|s| s.obs.as_slice()).collect();
+    let starts = episode_starts(steps);
+    let start = std::time::Instant::now();
+    let actions = ctrl.run(&obs, &starts)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let mut r = Report::compare(steps, &actions, &starts, tol);
+    r.controller = ctrl.describe();
+    r.controller_seconds = seconds;
+    r.model_sha256 = ctrl.model_sha256();
+    r.log_model_sha256 = log_sha256.map(str::to_string);
+    Ok(r)
+}
