@@ -227,6 +227,41 @@ fn rollout_export_replay_chain() {
     ]);
     assert!(out.contains("PASS"), "{out}");
 
+    // A log of the trainer's own f64 network is marked external: it passes
+    // within the stated default tolerance and is not bit-exact.
+    let trainer = d.join("trainer.mcap");
+    ok(&[
+        "rollout",
+        "--checkpoint",
+        p(&ckpt),
+        "--episodes",
+        "3",
+        "--policy",
+        "trainer",
+        "--out",
+        p(&trainer),
+    ]);
+    let out = ok(&[
+        "verify",
+        "replay",
+        "--log",
+        p(&trainer),
+        "--model",
+        p(&model),
+    ]);
+    assert!(out.contains("PASS") && out.contains("1e-5"), "{out}");
+    let (code, out, _) = gpo(&[
+        "verify",
+        "replay",
+        "--log",
+        p(&trainer),
+        "--model",
+        p(&model),
+        "--tolerance",
+        "exact",
+    ]);
+    assert_eq!(code, 1, "{out}");
+
     // Bad input exits 2 and names the file.
     let (code, _, err) = gpo(&[
         "verify",

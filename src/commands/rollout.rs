@@ -6,6 +6,8 @@
 //! With `--sample`, the simulator is driven by a sample from the learner's
 //! distribution (the trainer's f64 network, logged as `applied`) to visit
 //! more states; `action` is still the deployed action for each observation.
+//! `--policy trainer` logs the trainer's own f64 network instead, marked as
+//! an external (tolerance-compared) log.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -45,6 +47,16 @@ pub enum CompressionArg {
     None,
 }
 
+/// Which network computes the logged `action`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PolicyArg {
+    /// The frozen learner through the interpreter: a bit-exact reference for the generated code.
+    Frozen,
+    /// The trainer's own f64 learner network: the log is marked `external`
+    /// and replays within a tolerance (what a log from the training stack looks like).
+    Trainer,
+}
+
 /// Arguments of `gpo rollout`.
 #[derive(Debug, Args)]
 pub struct RolloutArgs {
@@ -63,6 +75,9 @@ pub struct RolloutArgs {
     /// Drive the simulator with sampled actions (logged as `applied`) instead of the deployed ones.
     #[arg(long)]
     sample: bool,
+    /// Which network computes the logged action.
+    #[arg(long, value_enum, default_value_t = PolicyArg::Frozen)]
+    policy: PolicyArg,
     /// Leave the privileged state out of the log.
     #[arg(long)]
     no_state: bool,
@@ -117,7 +132,10 @@ pub fn run(args: &RolloutArgs) -> Result<ExitCode> {
         } else {
             ActionKind::Continuous
         },
-        reference: Reference::BitExact,
+        reference: match args.policy {
+            PolicyArg::Frozen => Reference::BitExact,
+            PolicyArg::Trainer => Reference::External,
+        },
         driving: if args.sample {
             Driving::Sampled
         } else {
@@ -125,9 +143,16 @@ pub fn run(args: &RolloutArgs) -> Result<ExitCode> {
         },
         dt: spec.dt,
         writer: concat!("gpo rollout ", env!("CARGO_PKG_VERSION")).into(),
-        source: "action: the frozen learner (model.json) through gpo-export's interpreter, \
+        source: match args.policy {
+            PolicyArg::Frozen => {
+                "action: the frozen learner (model.json) through gpo-export's interpreter, \
                  gpo-runtime arithmetic in the generated code's order: a bit-exact reference"
-            .into(),
+                    .into()
+            }
+            PolicyArg::Trainer => "action: the trainer's f64 learner network (nalgebra), \
+                 deterministic head, rounded to f32: not bit-exact"
+                .into(),
+        },
     };
     let opts = WriterOptions {
         encoding: match args.encoding {
@@ -151,22 +176,30 @@ pub fn run(args: &RolloutArgs) -> Result<ExitCode> {
         for t in 0.. {
             let (o, s) = sim.observe();
             let obs: Vec<f32> = o.column(0).iter().map(|x| *x as f32).collect();
-            let action = interp.act(&obs)?;
-            let deployed = action.to_vec();
+            let frozen = interp.act(&obs)?;
+            let p = agent
+                .params_of(Role::Learner, &o, &s)
+                .context("the checkpoint has no learner")?;
+            let column = |x: Vec<f64>| DMatrix::from_column_slice(x.len(), 1, &x);
+            let (deployed, deployed_env) = match args.policy {
+                PolicyArg::Frozen => {
+                    let a: Vec<f64> = match &frozen {
+                        Action::Continuous(v) => v.iter().map(|x| f64::from(*x)).collect(),
+                        Action::Discrete(i) => vec![*i as f64],
+                    };
+                    (frozen.to_vec(), column(a))
+                }
+                PolicyArg::Trainer => {
+                    let a = agent.env_actions(&column(agent.dist.mode(&p, 0)), &spec.action);
+                    (a.iter().map(|v| *v as f32).collect(), a)
+                }
+            };
             let (applied, env_action) = if args.sample {
-                let p = agent
-                    .params_of(Role::Learner, &o, &s)
-                    .context("the checkpoint has no learner")?;
                 let x = agent.dist.sample(&p, 0, &mut rng);
-                let a =
-                    agent.env_actions(&DMatrix::from_column_slice(x.len(), 1, &x), &spec.action);
+                let a = agent.env_actions(&column(x), &spec.action);
                 (Some(a.iter().map(|v| *v as f32).collect::<Vec<f32>>()), a)
             } else {
-                let a = match action {
-                    Action::Continuous(v) => v.iter().map(|x| f64::from(*x)).collect(),
-                    Action::Discrete(i) => vec![i as f64],
-                };
-                (None, DMatrix::from_column_slice(deployed.len(), 1, &a))
+                (None, deployed_env)
             };
             let out = sim.step(&env_action);
             let done = out.terminated[0] || out.truncated[0];

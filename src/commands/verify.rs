@@ -32,7 +32,7 @@ pub struct ReplayArgs {
     #[arg(long = "crate", value_name = "DIR")]
     crate_dir: Option<PathBuf>,
     /// `exact`, or bounds such as `abs=1e-5,rel=1e-4,ulp=4` (any one suffices). Default: exact for
-    /// logs marked as bit-exact references, `abs=1e-4,rel=1e-4` for others.
+    /// logs marked as bit-exact references, `abs=1e-5,rel=1e-5` for others.
     #[arg(long, value_name = "SPEC")]
     tolerance: Option<String>,
     /// Also write the report as JSON.

@@ -24,12 +24,14 @@ pub enum Tolerance {
 
 impl Tolerance {
     /// The default for logs whose actions did not come from `gpo-runtime`
-    /// arithmetic (the trainer's f64 batched pass, a robot): the trainer's
-    /// f64 network and the frozen f32 one differ by about 1e-6 in the action
-    /// here, so 1e-4 leaves room without hiding a wrong weight.
+    /// arithmetic (the trainer's f64 batched pass, a robot). The trainer's f64
+    /// network and the frozen f32 one differed by at most 1.8e-7 in the action
+    /// on cartpole-hard, hopper-hard and reacher-easy here, so 1e-5 (absolute,
+    /// or relative for large actuator ranges) leaves a 50× margin and still
+    /// catches a wrong weight.
     pub const EXTERNAL: Tolerance = Tolerance::Within {
-        abs: 1e-4,
-        rel: 1e-4,
+        abs: 1e-5,
+        rel: 1e-5,
         ulp: 0,
     };
 
