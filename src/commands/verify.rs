@@ -7,6 +7,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 
 use gpo_export::model::Model;
+use gpo_verify::log::ros2::{read_ros2, JointField, Selection};
 use gpo_verify::log::{read_log, Reference};
 use gpo_verify::replay::harness::CrateController;
 use gpo_verify::replay::{replay, Controller, InterpreterController, Report, Tolerance};
@@ -35,6 +36,28 @@ pub struct ReplayArgs {
     /// logs marked as bit-exact references, `abs=1e-5,rel=1e-5` for others.
     #[arg(long, value_name = "SPEC")]
     tolerance: Option<String>,
+    /// Read a ROS 2 bag instead: the topic of the observations (`Float32MultiArray` or `JointState`).
+    #[arg(long, value_name = "TOPIC", requires = "action_topic")]
+    obs_topic: Option<String>,
+    /// JointState fields that form the observation, in order.
+    #[arg(
+        long,
+        value_name = "FIELDS",
+        value_delimiter = ',',
+        default_value = "position,velocity"
+    )]
+    obs_fields: Vec<JointField>,
+    /// ROS 2 bag: the topic of the actions; each is paired with the latest observation before it.
+    #[arg(long, value_name = "TOPIC", requires = "obs_topic")]
+    action_topic: Option<String>,
+    /// JointState fields that form the action, in order.
+    #[arg(
+        long,
+        value_name = "FIELDS",
+        value_delimiter = ',',
+        default_value = "effort"
+    )]
+    action_fields: Vec<JointField>,
     /// Also write the report as JSON.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
@@ -87,7 +110,37 @@ pub fn run(cmd: &VerifyCommand) -> Result<ExitCode> {
 
 fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
     let given = args.tolerance.as_deref().map(parse_tolerance).transpose()?;
-    let log = read_log(&args.log)?;
+    // The steps, the model the log names, its reference kind, and a note for the report.
+    let (steps, log_sha, reference, note) = match (&args.obs_topic, &args.action_topic) {
+        (Some(obs), Some(action)) => {
+            let sel = |topic: &str, fields: &[JointField]| Selection {
+                topic: topic.to_string(),
+                fields: fields.to_vec(),
+            };
+            let bag = read_ros2(
+                &args.log,
+                &sel(obs, &args.obs_fields),
+                &sel(action, &args.action_fields),
+            )?;
+            let note = format!(
+                "ROS 2 bag: {} observations on {obs}, {} actions on {action}, {} paired, {} actions without an observation",
+                bag.obs_messages,
+                bag.action_messages,
+                bag.steps.len(),
+                bag.unpaired_actions
+            );
+            (bag.steps, None, Reference::External, Some(note))
+        }
+        _ => {
+            let log = read_log(&args.log)?;
+            (
+                log.steps,
+                Some(log.meta.model_sha256),
+                log.meta.reference,
+                None,
+            )
+        }
+    };
     let mut ctrl: Box<dyn Controller> = match (&args.model, &args.crate_dir) {
         (Some(m), _) => Box::new(InterpreterController::new(
             &Model::load(m)?,
@@ -99,7 +152,7 @@ fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
         }
         (None, None) => bail!("give --model or --crate"),
     };
-    let (tol, reason) = match (given, log.meta.reference) {
+    let (tol, reason) = match (given, reference) {
         (Some(t), _) => (t, "given with --tolerance".to_string()),
         (None, Reference::BitExact) => {
             (Tolerance::Exact, "the log is a bit-exact reference".into())
@@ -109,9 +162,12 @@ fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
             "the default for logs whose actions came from outside gpo-runtime".into(),
         ),
     };
-    let mut report = replay(&log.steps, Some(&log.meta.model_sha256), ctrl.as_mut(), tol)?;
+    let mut report = replay(&steps, log_sha.as_deref(), ctrl.as_mut(), tol)?;
     report.log = args.log.display().to_string();
     report.tolerance_reason = reason;
+    if let Some(n) = note {
+        eprintln!("{n}");
+    }
     finish(&report, args.json.as_ref(), args.junit.as_ref())
 }
 

@@ -8,6 +8,7 @@ pub mod container;
 pub mod error;
 pub mod meta;
 pub mod reader;
+pub mod ros2;
 pub mod step;
 pub mod writer;
 
