@@ -19,7 +19,8 @@ pub enum Encoding {
     /// `json` with a `jsonschema` schema: Foxglove plots it.
     #[default]
     Json,
-    /// The compact binary form of [`step`], about a third of the size.
+    /// The compact binary form of [`step`]: for cartpole-hard steps 0.73× the
+    /// JSON file (zstd chunks) and 2.9× as fast to read (`cargo bench --bench replay`).
     Binary,
 }
 
