@@ -131,6 +131,7 @@ fn check(bytes: &[u8], truth: &[Step], truth_meta: &LogMeta, cut: Option<usize>,
 fn ten_thousand_damaged_variants_never_read_wrong() {
     let dir = tempfile::tempdir().unwrap();
     let files = [
+        fixture_log(),
         write(
             dir.path(),
             "json-zstd.mcap",
