@@ -7,6 +7,8 @@
 //! and (4) a full replay through the interpreter. Rounds are interleaved and
 //! the best of five is reported, with each figure as a ratio to (1).
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::hint::black_box;
 use std::time::Instant;
 
