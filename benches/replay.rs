@@ -85,8 +85,8 @@ fn main() {
         let mut raw = || {
             mcap::MessageStream::new(&bytes)
                 .expect("stream")
-                .map(|m| black_box(m.expect("message")).data.len())
-                .count()
+                .map(|m| black_box(m.expect("message").data.len()))
+                .sum::<usize>()
         };
         let mut ours_scan = || scan(&bytes, ReadOptions::default()).records.len();
         let mut ours_read = || {
