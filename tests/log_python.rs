@@ -14,27 +14,10 @@ use support::{fixture, gpo};
 fn python_mcap_reader_sees_what_we_wrote() {
     let log = fixture("logs/cartpole-hard/run.mcap");
     let script = fixture("logs/read_gpo_log.py");
-    let out = match std::process::Command::new("python3")
-        .arg(&script)
-        .arg(&log)
-        .output()
-    {
-        Ok(o) if o.status.success() => o,
-        other => {
-            let why = match other {
-                Ok(o) => String::from_utf8_lossy(&o.stderr).into_owned(),
-                Err(e) => e.to_string(),
-            };
-            assert!(
-                std::env::var_os("GPO_REQUIRE_PYTHON_CHECKS").is_none(),
-                "python3 {} failed: {why}",
-                script.display()
-            );
-            eprintln!("skipped (pip install mcap to run it): {why}");
-            return;
-        }
+    let Some(stdout) = support::python(&script, &[&log], "mcap") else {
+        return;
     };
-    let py: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let py: Value = serde_json::from_slice(&stdout).unwrap();
     let ours = read_log(&log).unwrap();
     assert_eq!(py["encodings"], json!([["jsonschema", "json"]]));
     let meta = &py["metadata"]["gpo"];

@@ -119,27 +119,10 @@ fn pairing_skips_actions_without_a_fresh_observation() {
 fn independent_python_reader_agrees() {
     let bag = fixture("logs/ros2/policy.mcap");
     let script = fixture("logs/ros2/read_bag.py");
-    let out = std::process::Command::new("python3")
-        .arg(&script)
-        .arg(&bag)
-        .output();
-    let out = match out {
-        Ok(o) if o.status.success() => o,
-        other => {
-            let why = match other {
-                Ok(o) => String::from_utf8_lossy(&o.stderr).into_owned(),
-                Err(e) => e.to_string(),
-            };
-            assert!(
-                std::env::var_os("GPO_REQUIRE_PYTHON_CHECKS").is_none(),
-                "python3 {} failed: {why}",
-                script.display()
-            );
-            eprintln!("skipped (pip install mcap rosbags to run it): {why}");
-            return;
-        }
+    let Some(stdout) = support::python(&script, &[&bag], "mcap rosbags") else {
+        return;
     };
-    let py: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let py: Value = serde_json::from_slice(&stdout).unwrap();
     use JointField::*;
     let js = read_ros2(
         &bag,

@@ -215,3 +215,26 @@ pub fn gpo(args: &[&str]) -> (i32, String, String) {
         String::from_utf8_lossy(&out.stderr).into(),
     )
 }
+
+/// Runs `python3 SCRIPT ARGS…` for a cross-check against an independent
+/// reader; returns its stdout, or `None` (after saying so) when Python or its
+/// packages are missing — unless `GPO_REQUIRE_PYTHON_CHECKS` is set, as CI
+/// sets it, which makes that a failure.
+pub fn python(script: &Path, args: &[&Path], packages: &str) -> Option<Vec<u8>> {
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .args(args)
+        .output();
+    let why = match out {
+        Ok(o) if o.status.success() => return Some(o.stdout),
+        Ok(o) => String::from_utf8_lossy(&o.stderr).into_owned(),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        std::env::var_os("GPO_REQUIRE_PYTHON_CHECKS").is_none(),
+        "python3 {} failed: {why}",
+        script.display()
+    );
+    eprintln!("skipped (pip install {packages} to run it): {why}");
+    None
+}
