@@ -9,8 +9,11 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+use std::borrow::Cow;
+
 use gpo_verify::log::container::{scan, ReadOptions};
-use mcap::records::Record;
+use gpo_verify::log::indexed::read_indexed;
+use mcap::records::{Channel, Record, SchemaHeader};
 use serde_json::{json, Value};
 
 fn corpus() -> PathBuf {
@@ -202,6 +205,53 @@ fn indexed(records: &[Value]) -> Value {
     json!({"schemas": by_id("Schema"), "channels": by_id("Channel"), "messages": messages, "statistics": stats})
 }
 
+/// Our indexed read in the corpus's indexed form.
+fn indexed_json(ix: &gpo_verify::log::indexed::Indexed) -> Value {
+    let schemas: Vec<Value> = ix
+        .schemas
+        .iter()
+        .filter_map(|(id, (name, encoding, data))| {
+            to_json(&Record::Schema {
+                header: SchemaHeader {
+                    id: *id,
+                    name: name.clone(),
+                    encoding: encoding.clone(),
+                },
+                data: Cow::Borrowed(data),
+            })
+        })
+        .collect();
+    let channels: Vec<Value> = ix
+        .channels
+        .iter()
+        .filter_map(|(id, c)| {
+            to_json(&Record::Channel(Channel {
+                id: *id,
+                schema_id: c.schema_id,
+                topic: c.topic.clone(),
+                message_encoding: c.message_encoding.clone(),
+                metadata: c.metadata.clone(),
+            }))
+        })
+        .collect();
+    let messages: Vec<Value> = ix
+        .messages
+        .iter()
+        .filter_map(|(h, d)| {
+            to_json(&Record::Message {
+                header: h.clone(),
+                data: Cow::Borrowed(d),
+            })
+        })
+        .collect();
+    let stats: Vec<Value> = ix
+        .statistics
+        .iter()
+        .filter_map(|s| to_json(&Record::Statistics(s.clone())))
+        .collect();
+    json!({"schemas": schemas, "channels": channels, "messages": messages, "statistics": stats})
+}
+
 #[test]
 fn conformance_corpus_streamed_and_time_ordered() {
     let mut files: Vec<PathBuf> = std::fs::read_dir(corpus())
@@ -213,11 +263,37 @@ fn conformance_corpus_streamed_and_time_ordered() {
     files.sort();
     assert_eq!(files.len(), 416, "the corpus has 416 variants");
     let mut failures = Vec::new();
+    let mut indexed_checked = 0;
     for path in &files {
         let expected: Value =
             serde_json::from_slice(&std::fs::read(path.with_extension("json")).unwrap()).unwrap();
+        let features: Vec<&str> = expected["meta"]["variant"]["features"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f.as_str().unwrap())
+            .collect();
         let expected = expected["records"].as_array().unwrap().clone();
-        let out = scan(&std::fs::read(path).unwrap(), ReadOptions::default());
+        let bytes = std::fs::read(path).unwrap();
+        // The indexed expectation, where the upstream Rust indexed runner
+        // applies it: variants with messages and ch, chx, rch, rsh.
+        let has_messages = expected.iter().any(|r| r["type"] == "Message");
+        if has_messages
+            && ["ch", "chx", "rch", "rsh"]
+                .iter()
+                .all(|f| features.contains(f))
+        {
+            indexed_checked += 1;
+            match read_indexed(&bytes, ReadOptions::default()) {
+                Ok(ix) => {
+                    if indexed_json(&ix) != indexed(&expected) {
+                        failures.push(format!("{}: indexed read differs", path.display()));
+                    }
+                }
+                Err(e) => failures.push(format!("{}: indexed: {e:?}", path.display())),
+            }
+        }
+        let out = scan(&bytes, ReadOptions::default());
         if let Some(e) = out.error {
             failures.push(format!("{}: {e:?}", path.display()));
             continue;
@@ -242,5 +318,12 @@ fn conformance_corpus_streamed_and_time_ordered() {
         "{} of 416 failed:\n{}",
         failures.len(),
         failures.join("\n")
+    );
+    eprintln!(
+        "416 variants streamed and time-ordered, {indexed_checked} also read through the index"
+    );
+    assert!(
+        indexed_checked >= 20,
+        "only {indexed_checked} variants had an index"
     );
 }

@@ -10,11 +10,18 @@
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 
+use gpo_verify::log::indexed::read_indexed;
 use gpo_verify::log::{
     read_log, read_log_bytes, ActionKind, Compression, Driving, Encoding, LogError, LogMeta,
     LogWriter, ReadOptions, Reference, Step, WriterOptions,
 };
+use mcap::records::MessageHeader;
 use rand::{Rng, SeedableRng};
+
+thread_local! {
+    /// The messages of the undamaged file being varied, as the indexed reader gives them.
+    static INDEX_TRUTH: std::cell::RefCell<Vec<(MessageHeader, Vec<u8>)>> = const { std::cell::RefCell::new(Vec::new()) };
+}
 use rand_chacha::ChaCha8Rng;
 
 fn meta() -> LogMeta {
@@ -93,10 +100,28 @@ struct Counts {
     panics: usize,
     silently_wrong: usize,
     bad_prefix: usize,
+    indexed_correct: usize,
+    indexed_errors: usize,
+    indexed_panics: usize,
+    indexed_wrong: usize,
+}
+
+/// The index-based reader on the same variant: exact, or an error.
+fn check_indexed(bytes: &[u8], truth: &[(MessageHeader, Vec<u8>)], c: &mut Counts) {
+    match catch_unwind(AssertUnwindSafe(|| {
+        read_indexed(bytes, ReadOptions::default())
+    })) {
+        Err(_) => c.indexed_panics += 1,
+        Ok(Err(_)) => c.indexed_errors += 1,
+        Ok(Ok(ix)) if ix.messages == truth => c.indexed_correct += 1,
+        Ok(Ok(_)) => c.indexed_wrong += 1,
+    }
 }
 
 fn check(bytes: &[u8], truth: &[Step], truth_meta: &LogMeta, cut: Option<usize>, c: &mut Counts) {
     c.variants += 1;
+    let index_truth = INDEX_TRUTH.with(|t| t.borrow().clone());
+    check_indexed(bytes, &index_truth, c);
     let path = Path::new("variant.mcap");
     let r = catch_unwind(AssertUnwindSafe(|| {
         read_log_bytes(bytes, path, ReadOptions::default())
@@ -161,6 +186,11 @@ fn ten_thousand_damaged_variants_never_read_wrong() {
     let mut c = Counts::default();
     for i in 0..10_000 {
         let (bytes, truth, truth_meta) = &files[i % files.len()];
+        let ix = read_indexed(bytes, ReadOptions::default())
+            .unwrap()
+            .messages;
+        assert_eq!(ix.len(), truth.len());
+        INDEX_TRUTH.with(|t| *t.borrow_mut() = ix);
         let mut v = bytes.clone();
         match rng.gen_range(0..10) {
             0..=2 => {
@@ -192,6 +222,7 @@ fn ten_thousand_damaged_variants_never_read_wrong() {
     assert_eq!(c.panics, 0, "{c:?}");
     assert_eq!(c.silently_wrong, 0, "{c:?}");
     assert_eq!(c.bad_prefix, 0, "{c:?}");
+    assert_eq!((c.indexed_panics, c.indexed_wrong), (0, 0), "{c:?}");
     // Truncations must be recognised as such, not as generic corruption.
     assert!(c.truncated_errors > 2_500, "{c:?}");
 }

@@ -192,7 +192,7 @@ fn frame(bytes: &[u8], opts: ReadOptions) -> (Vec<Frame<'_>>, Option<ScanError>)
 
 /// The chunk's records, decompressed into a buffer no larger than the size it
 /// declares (already checked against the limit) and checked against its CRC.
-fn decompress(header: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
+pub(crate) fn decompress_checked(header: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
     let n = usize::try_from(header.uncompressed_size).map_err(|e| e.to_string())?;
     let plain = match header.compression.as_str() {
         "" => data.to_vec(),
@@ -246,7 +246,7 @@ fn corrupt(offset: u64, reason: &str) -> ScanError {
 }
 
 /// Runs the mcap parser, turning a panic into an error.
-fn guarded<T>(f: impl FnOnce() -> Result<T, McapError>) -> Result<T, String> {
+pub(crate) fn guarded<T>(f: impl FnOnce() -> Result<T, McapError>) -> Result<T, String> {
     match catch_unwind(AssertUnwindSafe(f)) {
         Ok(Ok(v)) => Ok(v),
         Ok(Err(e)) => Err(e.to_string()),
@@ -278,7 +278,8 @@ fn parse_into(
             ),
         ));
     }
-    let plain = decompress(&header, &data).map_err(|r| corrupt(offset, &format!("chunk: {r}")))?;
+    let plain =
+        decompress_checked(&header, &data).map_err(|r| corrupt(offset, &format!("chunk: {r}")))?;
     let mut inner = Vec::new();
     let mut rest = &plain[..];
     while !rest.is_empty() {

@@ -6,6 +6,7 @@
 
 pub mod container;
 pub mod error;
+pub mod indexed;
 pub mod meta;
 pub mod reader;
 pub mod ros2;
