@@ -239,7 +239,7 @@ fn indexed_json(ix: &gpo_verify::log::indexed::Indexed) -> Value {
         .iter()
         .filter_map(|(h, d)| {
             to_json(&Record::Message {
-                header: h.clone(),
+                header: *h,
                 data: Cow::Borrowed(d),
             })
         })
