@@ -198,6 +198,13 @@ fn replays_a_ros2_bag_through_model_and_crate() {
         );
         assert!(err.contains("100 paired"), "{err}");
     }
+    // Without topics the bag is not a gpo log, and the message says what to do.
+    let (code, _, err) = gpo(&[&base[..], &["--model", model.to_str().unwrap()]].concat());
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("metadata.gpo") && err.contains("--obs-topic"),
+        "{err}"
+    );
     // Velocities left out: the controller sees the wrong input length.
     let (code, _, err) = gpo(&[
         &base[..],

@@ -8,7 +8,7 @@ use clap::{Args, Subcommand};
 
 use gpo_export::model::Model;
 use gpo_verify::log::ros2::{read_ros2, JointField, Selection};
-use gpo_verify::log::{read_log, Reference};
+use gpo_verify::log::{read_log, LogError, Reference};
 use gpo_verify::replay::harness::CrateController;
 use gpo_verify::replay::{replay, Controller, InterpreterController, Report, Tolerance};
 
@@ -132,7 +132,14 @@ fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
             (bag.steps, None, Reference::External, Some(note))
         }
         _ => {
-            let log = read_log(&args.log)?;
+            let log = read_log(&args.log).map_err(|e| {
+                let hint = matches!(&e, LogError::Format { field, .. } if field == "metadata.gpo");
+                if hint {
+                    anyhow::anyhow!("{e}\n  (for a ROS 2 bag, give --obs-topic and --action-topic)")
+                } else {
+                    anyhow::Error::from(e)
+                }
+            })?;
             (
                 log.steps,
                 Some(log.meta.model_sha256),

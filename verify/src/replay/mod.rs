@@ -141,9 +141,18 @@ pub fn replay(
             })
         }
     };
-    if let Some(first) = steps.first() {
-        shape("obs_dim", first.obs.len(), ctrl.obs_dim())?;
-        shape("action_dim", first.action.len(), ctrl.action_dim())?;
+    // Every step, not just the first: a ROS 2 topic may change length mid-bag,
+    // and the crate harness's input framing depends on it.
+    for (i, s) in steps.iter().enumerate() {
+        let at = |what: &str| {
+            if i == 0 {
+                what.to_string()
+            } else {
+                format!("{what} at step {i}")
+            }
+        };
+        shape(&at("obs_dim"), s.obs.len(), ctrl.obs_dim())?;
+        shape(&at("action_dim"), s.action.len(), ctrl.action_dim())?;
     }
     let obs: Vec<&[f32]> = steps.iter().map(|s| s.obs.as_slice()).collect();
     let starts = episode_starts(steps);
