@@ -146,6 +146,12 @@ impl Interpreter {
         &self.states
     }
 
+    /// Recurrent state, writable: certification re-runs a counterexample from
+    /// the hidden state it was found at.
+    pub fn state_mut(&mut self) -> &mut [Vec<f32>] {
+        &mut self.states
+    }
+
     /// Runs the layers and returns the head's input (pre-squash values or
     /// logits). Advances recurrent state.
     pub fn head_input(&mut self, obs: &[f32]) -> Result<&[f32], ModelError> {

@@ -6,5 +6,6 @@
 //! - [`replay`]: runs a log through [`gpo_export::interp::Interpreter`] or a
 //!   generated crate and reports the first divergence.
 
+pub mod bounds;
 pub mod log;
 pub mod replay;

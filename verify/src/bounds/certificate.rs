@@ -1,0 +1,60 @@
+//! `certificate.json`: per property the status, each method's bounds, solver statistics and time, for one model.
+
+use serde::Serialize;
+
+use super::{Options, PropertyResult, Status};
+
+/// The document `gpo verify bounds --json` writes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Certificate {
+    /// `"gpo-certificate"`.
+    pub format: &'static str,
+    /// `1`.
+    pub version: u32,
+    /// sha256 of the `model.json` certified.
+    pub model_sha256: String,
+    /// The model file.
+    pub model: String,
+    /// The spec file.
+    pub spec: String,
+    /// Methods and budgets used.
+    pub options: Options,
+    /// In spec order.
+    pub properties: Vec<PropertyResult>,
+    /// Every property certified.
+    pub all_certified: bool,
+    /// Wall time (s).
+    pub seconds: f64,
+}
+
+impl Certificate {
+    /// Assembles the document.
+    pub fn new(
+        model_sha256: String,
+        model: String,
+        spec: String,
+        options: Options,
+        properties: Vec<PropertyResult>,
+        seconds: f64,
+    ) -> Self {
+        let all = properties
+            .iter()
+            .all(|p| matches!(p.status, Status::Certified { .. }));
+        Certificate {
+            format: "gpo-certificate",
+            version: 1,
+            model_sha256,
+            model,
+            spec,
+            options,
+            properties,
+            all_certified: all,
+            seconds,
+        }
+    }
+
+    /// Pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default() + "\n"
+    }
+}

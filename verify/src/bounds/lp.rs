@@ -1,0 +1,230 @@
+//! The triangle LP relaxation, solved by clarabel, with a rigorous bound from the dual (Neumaier–Shcherbina).
+//!
+//! Variables: the input and the output of every operation, each with finite
+//! bounds (the input box, then the linear bounds). Constraints: every affine
+//! map as two inequalities that allow its f32 rounding bound; every
+//! activation by its two parallel lines and, for ReLU and LeakyReLU, the exact
+//! lower hull `y ≥ x`, `y ≥ αx` (with the chord above, the triangle). The LP
+//! therefore contains the linear-bounds relaxation and is at least as tight.
+//!
+//! The optimum is never read from the solver's primal value. For
+//! `min qᵀv s.t. Gv ≤ h, lo ≤ v ≤ hi` and any `z ≥ 0` (clarabel's dual,
+//! clipped at 0), `−hᵀz + Σᵢ min(rᵢ·loᵢ, rᵢ·hiᵢ)` with `r = q + Gᵀz` is a
+//! lower bound on the optimum, whatever the solver's accuracy; a relative
+//! margin covers the f64 arithmetic. Every status other than `Solved` is an
+//! [`LpError`], never a bound. One solver is kept per LP and only `q` is
+//! updated between objectives (presolve off, which allows data updates).
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+use super::ibp::{affine_rounding, Bounds};
+use super::net::{Act, Op, U32};
+use super::relax::Lines;
+
+/// Why an LP gave no bound.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LpError {
+    /// Clarabel stopped with a status other than `Solved`.
+    #[error("clarabel status {0}")]
+    Status(String),
+    /// Clarabel refused the problem data.
+    #[error("clarabel setup: {0}")]
+    Setup(String),
+}
+
+/// Solver statistics, summed over solves.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct LpStats {
+    /// LPs solved.
+    pub solves: usize,
+    /// Interior-point iterations.
+    pub iterations: u64,
+    /// Seconds in clarabel.
+    pub seconds: f64,
+    /// Variables of the largest LP.
+    pub variables: usize,
+    /// Inequalities of the largest LP.
+    pub constraints: usize,
+}
+
+/// One LP over `ops` with the given bounds and relaxations.
+pub struct Lp {
+    solver: DefaultSolver<f64>,
+    g_t: Vec<Vec<(usize, f64)>>,
+    h: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    out_start: usize,
+    n: usize,
+}
+
+impl std::fmt::Debug for Lp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Lp")
+            .field("variables", &self.n)
+            .field("constraints", &self.h.len())
+            .finish()
+    }
+}
+
+impl Lp {
+    /// Builds the LP of `ops` (bounds before each op and after the last in
+    /// `bounds`, lines for each activation in `lines`).
+    pub fn new(ops: &[Op], bounds: &[Bounds], lines: &[Option<Vec<Lines>>]) -> Result<Lp, LpError> {
+        let mut offsets = vec![0usize];
+        for b in bounds.iter().take(ops.len() + 1) {
+            let last = *offsets.last().unwrap_or(&0);
+            offsets.push(last + b.len());
+        }
+        let n = offsets[ops.len() + 1];
+        let (mut lo, mut hi): (Vec<f64>, Vec<f64>) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for b in bounds.iter().take(ops.len() + 1) {
+            lo.extend(&b.lo);
+            hi.extend(&b.hi);
+        }
+        // Rows of G as sparse (col, value) lists, and h.
+        let mut rows: Vec<Vec<(usize, f64)>> = Vec::new();
+        let mut h = Vec::new();
+        let mut push = |row: Vec<(usize, f64)>, rhs: f64| {
+            rows.push(row);
+            h.push(rhs);
+        };
+        for (i, op) in ops.iter().enumerate() {
+            let (xi, yi) = (offsets[i], offsets[i + 1]);
+            match op {
+                Op::Affine { w, b } => {
+                    let delta = affine_rounding(w, b, &bounds[i]);
+                    for o in 0..b.len() {
+                        let mut row: Vec<(usize, f64)> = vec![(yi + o, 1.0)];
+                        row.extend(
+                            (0..w.ncols())
+                                .filter(|c| w[(o, *c)] != 0.0)
+                                .map(|c| (xi + c, -w[(o, c)])),
+                        );
+                        let neg: Vec<(usize, f64)> = row.iter().map(|(c, v)| (*c, -v)).collect();
+                        push(row, b[o] + delta[o]);
+                        push(neg, -b[o] + delta[o]);
+                    }
+                }
+                Op::Act(f) => {
+                    let ls = lines[i].as_ref().map_or(&[][..], Vec::as_slice);
+                    for (j, ln) in ls.iter().enumerate() {
+                        let (x, y) = (xi + j, yi + j);
+                        // y ≥ kx + lo  ⇔  kx − y ≤ −lo ;  y ≤ kx + hi  ⇔  y − kx ≤ hi
+                        push(vec![(x, ln.k), (y, -1.0)], -ln.lo);
+                        push(vec![(y, 1.0), (x, -ln.k)], ln.hi);
+                        let alpha = match f {
+                            Act::Relu => Some(0.0),
+                            Act::LeakyRelu(a) => Some(*a),
+                            _ => None,
+                        };
+                        if let Some(a) = alpha {
+                            let m = bounds[i].lo[j].abs().max(bounds[i].hi[j].abs());
+                            let e = U32 * m * a.abs();
+                            // y ≥ x and y ≥ αx (the convex lower hull), with α·x's rounding.
+                            push(vec![(x, 1.0), (y, -1.0)], e);
+                            push(vec![(x, a), (y, -1.0)], e);
+                        }
+                    }
+                }
+            }
+        }
+        // Variable boxes, so the solver's problem is bounded.
+        for v in 0..n {
+            push(vec![(v, 1.0)], hi[v]);
+            push(vec![(v, -1.0)], -lo[v]);
+        }
+        let m = rows.len();
+        let mut g_t: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+        let (mut ri, mut ci, mut vv) = (Vec::new(), Vec::new(), Vec::new());
+        for (r, row) in rows.iter().enumerate() {
+            for (c, v) in row {
+                g_t[*c].push((r, *v));
+                ri.push(r);
+                ci.push(*c);
+                vv.push(*v);
+            }
+        }
+        let a = CscMatrix::new_from_triplets(m, n, ri, ci, vv);
+        let p = CscMatrix::zeros((n, n));
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .presolve_enable(false)
+            .max_iter(200)
+            .build()
+            .map_err(|e| LpError::Setup(e.to_string()))?;
+        let q = vec![0.0; n];
+        let solver = DefaultSolver::new(
+            &p,
+            &q,
+            &a,
+            &h,
+            &[SupportedConeT::NonnegativeConeT(m)],
+            settings,
+        )
+        .map_err(|e| LpError::Setup(e.to_string()))?;
+        Ok(Lp {
+            solver,
+            g_t,
+            h,
+            lo,
+            hi,
+            out_start: offsets[ops.len()],
+            n,
+        })
+    }
+
+    /// Variables and inequalities.
+    pub fn size(&self) -> (usize, usize) {
+        (self.n, self.h.len())
+    }
+
+    /// A rigorous lower bound of `qᵀv` over the LP.
+    fn minimize(&mut self, q: &[f64], stats: &mut LpStats) -> Result<f64, LpError> {
+        self.solver
+            .update_q(&q.to_vec())
+            .map_err(|e| LpError::Setup(format!("{e:?}")))?;
+        self.solver.solve();
+        let sol = &self.solver.solution;
+        stats.solves += 1;
+        stats.iterations += u64::from(sol.iterations);
+        stats.seconds += sol.solve_time;
+        let (n, m) = self.size();
+        stats.variables = stats.variables.max(n);
+        stats.constraints = stats.constraints.max(m);
+        if sol.status != SolverStatus::Solved {
+            return Err(LpError::Status(format!("{:?}", sol.status)));
+        }
+        let z: Vec<f64> = sol.z.iter().map(|v| v.max(0.0)).collect();
+        let (mut bound, mut mag) = (0.0f64, 0.0f64);
+        for (zi, hi) in z.iter().zip(&self.h) {
+            bound -= hi * zi;
+            mag += (hi * zi).abs();
+        }
+        for (v, qv) in q.iter().enumerate() {
+            let r = qv + self.g_t[v].iter().map(|(row, g)| g * z[*row]).sum::<f64>();
+            let (a, b) = (r * self.lo[v], r * self.hi[v]);
+            bound += a.min(b);
+            mag += a.abs().max(b.abs())
+                + self.g_t[v]
+                    .iter()
+                    .map(|(row, g)| (g * z[*row]).abs())
+                    .sum::<f64>()
+                    * self.lo[v].abs().max(self.hi[v].abs());
+        }
+        Ok(bound - 1e-10 * (mag + 1e-300))
+    }
+
+    /// Rigorous `[min, max]` of output `k` of the last operation.
+    pub fn output_bounds(&mut self, k: usize, stats: &mut LpStats) -> Result<(f64, f64), LpError> {
+        let mut q = vec![0.0; self.n];
+        q[self.out_start + k] = 1.0;
+        let lo = self.minimize(&q, stats)?;
+        q[self.out_start + k] = -1.0;
+        let hi = -self.minimize(&q, stats)?;
+        Ok((lo, hi))
+    }
+}

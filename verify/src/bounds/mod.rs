@@ -1,0 +1,498 @@
+//! Bound certification: does action `k` stay within `[low, high]` for every observation in a box?
+//!
+//! Methods, in order of cost, each usable alone: interval bound propagation
+//! ([`ibp`]), backward linear bounds ([`crown`]), the triangle LP solved by
+//! clarabel with a dual-rigorous optimum ([`lp`]), branch and bound on the
+//! input box, and counterexample search ([`attack`]). All bound the *pre-head*
+//! value and then apply the runtime's monotone head to the f32 ends, so heads
+//! are exact. Soundness covers the f32 arithmetic of `gpo-runtime` ([`net`]).
+//! A GRU policy is certified for one step over every hidden state in
+//! `[−1, 1]^H` ([`gru`]).
+
+pub mod attack;
+pub mod certificate;
+pub mod crown;
+pub mod gru;
+pub mod ibp;
+pub mod lp;
+pub mod net;
+pub mod relax;
+pub mod spec;
+
+use std::time::Instant;
+
+use gpo_export::interp::Interpreter;
+use gpo_export::model::{ActionHead, Model};
+use serde::Serialize;
+
+use attack::{Point, Probe};
+use ibp::Bounds;
+use lp::{Lp, LpError, LpStats};
+use net::{Net, Op, Segment};
+
+/// Which methods run, and the budgets.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Options {
+    /// Interval bound propagation (always computed: the other methods intersect with it).
+    pub ibp: bool,
+    /// Backward linear bounds.
+    pub crown: bool,
+    /// The clarabel LP on the final segment.
+    pub lp: bool,
+    /// Tighten every intermediate layer by LPs first (one LP per neuron and side).
+    pub lp_tighten: bool,
+    /// Branch and bound on the observation box.
+    pub bab: bool,
+    /// Counterexample search.
+    pub attack: bool,
+    /// Branch budget.
+    pub max_branches: usize,
+    /// Time budget per property (s).
+    pub time_limit_s: f64,
+    /// Seed of the search.
+    pub seed: u64,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            ibp: true,
+            crown: true,
+            lp: true,
+            lp_tighten: false,
+            bab: true,
+            attack: true,
+            max_branches: 4000,
+            time_limit_s: 60.0,
+            seed: 0,
+        }
+    }
+}
+
+/// One property: action `k` within `[low, high]` for every observation in the box.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Property {
+    /// Name for reports.
+    pub name: String,
+    /// Action index.
+    pub action: usize,
+    /// Limits.
+    pub low: f32,
+    /// Limits.
+    pub high: f32,
+    /// Observation box, raw units.
+    pub obs_low: Vec<f64>,
+    /// Observation box, raw units.
+    pub obs_high: Vec<f64>,
+}
+
+/// Bounds on the pre-head value and on the action, from one method.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MethodBound {
+    /// `[lo, hi]` of the head's input `k`.
+    pub pre_head: [f64; 2],
+    /// `[lo, hi]` of the action after the runtime's head.
+    pub action: [f32; 2],
+}
+
+/// Per-method bounds on one region.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Bounded {
+    /// Interval bound propagation.
+    pub ibp: MethodBound,
+    /// Linear bounds, if run.
+    pub crown: Option<MethodBound>,
+    /// LP, if run: a bound, or why there is none.
+    pub lp: Option<Result<MethodBound, String>>,
+}
+
+impl Bounded {
+    /// The tightest action interval over the methods that gave one.
+    pub fn best(&self) -> [f32; 2] {
+        let mut b = self.ibp.action;
+        for m in [self.crown, self.lp.clone().and_then(Result::ok)]
+            .into_iter()
+            .flatten()
+        {
+            b = [b[0].max(m.action[0]), b[1].min(m.action[1])];
+        }
+        b
+    }
+}
+
+/// The next f32 towards −∞ (`up = false`) or +∞ of a finite `x` (MSRV 1.85 lacks `next_up`).
+fn f32_step(x: f32, up: bool) -> f32 {
+    if x == 0.0 {
+        let tiny = f32::from_bits(1);
+        return if up { tiny } else { -tiny };
+    }
+    let bits = x.to_bits();
+    // Away from zero is +1 in the bit pattern, towards zero −1.
+    if (x > 0.0) == up {
+        f32::from_bits(bits + 1)
+    } else {
+        f32::from_bits(bits - 1)
+    }
+}
+
+/// The largest f32 ≤ `x` and the smallest f32 ≥ `y`.
+fn f32_outward(x: f64, y: f64) -> (f32, f32) {
+    let mut a = x as f32;
+    if f64::from(a) > x {
+        a = f32_step(a, false);
+    }
+    let mut b = y as f32;
+    if f64::from(b) < y {
+        b = f32_step(b, true);
+    }
+    (a, b)
+}
+
+/// The action interval for a pre-head interval, through the runtime's monotone head.
+pub fn head_range(head: &ActionHead, k: usize, lo: f64, hi: f64) -> [f32; 2] {
+    let (a, b) = f32_outward(lo, hi);
+    match head {
+        ActionHead::TanhGaussianMean { low, high } => [
+            gpo_runtime::head::tanh_gaussian_mean_value(a, low[k], high[k]),
+            gpo_runtime::head::tanh_gaussian_mean_value(b, low[k], high[k]),
+        ],
+        ActionHead::GaussianMean { low, high } => [
+            gpo_runtime::head::gaussian_mean_value(a, low[k], high[k]),
+            gpo_runtime::head::gaussian_mean_value(b, low[k], high[k]),
+        ],
+        ActionHead::CategoricalArgmax { .. } => [a, b],
+    }
+}
+
+/// Bounds the pre-head value `k` over `region` (observations) with the chosen methods.
+pub fn bound(net: &Net, region: &Bounds, k: usize, opts: &Options, stats: &mut LpStats) -> Bounded {
+    let mut cur_ibp = region.clone();
+    let mut cur = region.clone();
+    let last = net.segments.len() - 1;
+    let mut result = None;
+    for (s, seg) in net.segments.iter().enumerate() {
+        match seg {
+            Segment::Gru(cell) => {
+                cur = gru::step(cell, &cur);
+                cur_ibp = gru::step(cell, &cur_ibp);
+            }
+            Segment::Ops(ops) => {
+                let ib = ibp::propagate(ops, &cur_ibp);
+                let out_ibp = ib.last().cloned().unwrap_or_else(|| cur_ibp.clone());
+                let ib_from_cur = ibp::propagate(ops, &cur);
+                let cr = (opts.crown || opts.lp).then(|| {
+                    if opts.lp_tighten {
+                        crown::crown_with(
+                            ops,
+                            &cur,
+                            &ib_from_cur,
+                            &mut |prefix, bounds, lines, b| {
+                                tighten(prefix, bounds, lines, b, stats)
+                            },
+                        )
+                    } else {
+                        crown::crown(ops, &cur, &ib_from_cur)
+                    }
+                });
+                if s == last {
+                    let m = |lo: f64, hi: f64| MethodBound {
+                        pre_head: [lo, hi],
+                        action: head_range(&net.head, k, lo, hi),
+                    };
+                    let ibp_b = m(out_ibp.lo[k], out_ibp.hi[k]);
+                    let crown_b = cr.as_ref().filter(|_| opts.crown).map(|c| {
+                        let o = c.bounds.last().unwrap_or(region);
+                        m(o.lo[k], o.hi[k])
+                    });
+                    let lp_b = if opts.lp {
+                        cr.as_ref().map(|c| {
+                            Lp::new(ops, &c.bounds, &c.lines)
+                                .and_then(|mut lp| lp.output_bounds(k, stats))
+                                .map(|(lo, hi)| {
+                                    // Never looser than the bounds the LP was built on.
+                                    let o = c.bounds.last().unwrap_or(region);
+                                    m(lo.max(o.lo[k]), hi.min(o.hi[k]))
+                                })
+                                .map_err(|e: LpError| e.to_string())
+                        })
+                    } else {
+                        None
+                    };
+                    result = Some(Bounded {
+                        ibp: ibp_b,
+                        crown: crown_b,
+                        lp: lp_b,
+                    });
+                } else {
+                    cur = cr.map_or(out_ibp.clone(), |c| {
+                        c.bounds.last().cloned().unwrap_or(out_ibp.clone())
+                    });
+                    cur_ibp = out_ibp;
+                }
+            }
+        }
+    }
+    result.unwrap_or_else(|| {
+        let m = MethodBound {
+            pre_head: [region.lo[k], region.hi[k]],
+            action: head_range(&net.head, k, region.lo[k], region.hi[k]),
+        };
+        Bounded {
+            ibp: m,
+            crown: None,
+            lp: None,
+        }
+    })
+}
+
+/// LP-tightens the bounds after the last op of `prefix` (a failed LP keeps the bound it had).
+fn tighten(
+    prefix: &[Op],
+    bounds: &[Bounds],
+    lines: &[Option<Vec<relax::Lines>>],
+    b: Bounds,
+    stats: &mut LpStats,
+) -> Bounds {
+    let mut with = bounds.to_vec();
+    with.push(b.clone());
+    let Ok(mut lp) = Lp::new(prefix, &with, lines) else {
+        return b;
+    };
+    let mut out = b.clone();
+    for j in 0..b.len() {
+        if let Ok((lo, hi)) = lp.output_bounds(j, stats) {
+            out.lo[j] = out.lo[j].max(lo);
+            out.hi[j] = out.hi[j].min(hi);
+        }
+    }
+    out
+}
+
+/// How a property ended.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum Status {
+    /// Proved for every point of the box.
+    Certified {
+        /// The method that proved it (`ibp`, `crown`, `lp` or `bab`).
+        by: String,
+    },
+    /// A point of the box where the controller's action leaves the limits
+    /// (re-run through the interpreter).
+    Violated {
+        /// The point and the action there.
+        counterexample: Point,
+    },
+    /// Neither proved nor refuted within the budget.
+    Unknown {
+        /// Why.
+        reason: String,
+    },
+}
+
+/// Branch-and-bound statistics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct BabStats {
+    /// Regions bounded.
+    pub branches: usize,
+    /// Regions proved.
+    pub certified: usize,
+    /// Regions left open when the search stopped.
+    pub open: usize,
+    /// Deepest split.
+    pub depth: usize,
+}
+
+/// The outcome for one property.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PropertyResult {
+    /// The property.
+    pub property: Property,
+    /// The hidden-state box of a recurrent policy (`[−1, 1]` per unit), if any.
+    pub hidden_box: Option<[f64; 2]>,
+    /// Outcome.
+    #[serde(flatten)]
+    pub status: Status,
+    /// Each method's bounds on the whole box.
+    pub bounds: Bounded,
+    /// Branch and bound, if it ran.
+    pub bab: Option<BabStats>,
+    /// Clarabel.
+    pub lp: LpStats,
+    /// Interpreter evaluations of the search.
+    pub evaluations: usize,
+    /// Wall time (s).
+    pub seconds: f64,
+}
+
+fn within(b: [f32; 2], low: f32, high: f32) -> bool {
+    b[0] >= low && b[1] <= high
+}
+
+/// Certifies one property of `model`.
+pub fn certify(
+    model: &Model,
+    p: &Property,
+    opts: &Options,
+) -> Result<PropertyResult, gpo_export::ModelError> {
+    let start = Instant::now();
+    let net = Net::from_model(model);
+    let mut interp = Interpreter::new(model)?;
+    let hidden: Vec<usize> = interp.state().iter().map(Vec::len).collect();
+    let mut probe = Probe {
+        interp: &mut interp,
+        k: p.action,
+        hidden: hidden.clone(),
+        evaluations: 0,
+    };
+    let region = Bounds {
+        lo: p.obs_low.clone(),
+        hi: p.obs_high.clone(),
+    };
+    // The search region adds the hidden states of a recurrent policy.
+    let full = |r: &Bounds| {
+        let mut s = r.clone();
+        for h in &hidden {
+            s.lo.extend(std::iter::repeat_n(-1.0, *h));
+            s.hi.extend(std::iter::repeat_n(1.0, *h));
+        }
+        s
+    };
+    let mut stats = LpStats::default();
+    let bounds = bound(&net, &region, p.action, opts, &mut stats);
+    let finish = |status, bab, stats, evaluations| PropertyResult {
+        property: p.clone(),
+        hidden_box: (!hidden.is_empty()).then_some([-1.0, 1.0]),
+        status,
+        bounds: bounds.clone(),
+        bab,
+        lp: stats,
+        evaluations,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    if opts.attack {
+        if let Some(cx) = attack::search(
+            &mut probe,
+            &full(&region),
+            p.low,
+            p.high,
+            512,
+            40,
+            opts.seed,
+        ) {
+            let n = probe.evaluations;
+            return Ok(finish(
+                Status::Violated { counterexample: cx },
+                None,
+                stats,
+                n,
+            ));
+        }
+    }
+    let by = [
+        ("ibp", Some(bounds.ibp)),
+        ("crown", bounds.crown),
+        ("lp", bounds.lp.clone().and_then(Result::ok)),
+    ]
+    .into_iter()
+    .find(|(_, b)| b.is_some_and(|b| within(b.action, p.low, p.high)));
+    if let Some((name, _)) = by {
+        let n = probe.evaluations;
+        return Ok(finish(
+            Status::Certified { by: name.into() },
+            None,
+            stats,
+            n,
+        ));
+    }
+    if !opts.bab {
+        let n = probe.evaluations;
+        let reason = format!(
+            "the tightest bound {:?} is not inside [{}, {}] and branch and bound is off",
+            bounds.best(),
+            p.low,
+            p.high
+        );
+        return Ok(finish(Status::Unknown { reason }, None, stats, n));
+    }
+    let (status, bab) =
+        branch_and_bound(&net, &region, p, opts, &mut probe, &full, &mut stats, start);
+    let n = probe.evaluations;
+    Ok(finish(status, Some(bab), stats, n))
+}
+
+/// Splits the observation box until every region is proved, a counterexample turns up, or the budget ends.
+#[allow(clippy::too_many_arguments)]
+fn branch_and_bound(
+    net: &Net,
+    region: &Bounds,
+    p: &Property,
+    opts: &Options,
+    probe: &mut Probe<'_>,
+    full: &dyn Fn(&Bounds) -> Bounds,
+    stats: &mut LpStats,
+    start: Instant,
+) -> (Status, BabStats) {
+    let mut bab = BabStats::default();
+    let mut stack = vec![(region.clone(), 0usize)];
+    let sub = Options {
+        lp: opts.lp,
+        ..*opts
+    };
+    while let Some((r, depth)) = stack.pop() {
+        if bab.branches >= opts.max_branches || start.elapsed().as_secs_f64() > opts.time_limit_s {
+            bab.open = stack.len() + 1;
+            let reason = format!(
+                "budget reached ({} branches, {:.1} s): {} regions proved, {} open",
+                bab.branches,
+                start.elapsed().as_secs_f64(),
+                bab.certified,
+                bab.open
+            );
+            return (Status::Unknown { reason }, bab);
+        }
+        bab.branches += 1;
+        bab.depth = bab.depth.max(depth);
+        let b = bound(net, &r, p.action, &sub, stats);
+        if within(b.best(), p.low, p.high) {
+            bab.certified += 1;
+            continue;
+        }
+        if opts.attack {
+            let seed = opts.seed ^ (bab.branches as u64).wrapping_mul(0x9e37_79b9);
+            if let Some(cx) = attack::search(probe, &full(&r), p.low, p.high, 8, 8, seed) {
+                bab.open = stack.len();
+                return (Status::Violated { counterexample: cx }, bab);
+            }
+        }
+        // Split where width times sensitivity (central difference at the centre) is largest.
+        let fr = full(&r);
+        let centre: Vec<f64> = fr
+            .lo
+            .iter()
+            .zip(&fr.hi)
+            .map(|(l, h)| 0.5 * (l + h))
+            .collect();
+        let mut best = (0usize, -1.0f64);
+        for i in 0..r.len() {
+            let w = r.hi[i] - r.lo[i];
+            let mut xp = centre.clone();
+            let mut xm = centre.clone();
+            xp[i] = centre[i] + 0.25 * w;
+            xm[i] = centre[i] - 0.25 * w;
+            let s = f64::from((probe.eval(&xp).0 - probe.eval(&xm).0).abs());
+            let score = w * (s + 1e-9) / (region.hi[i] - region.lo[i]).max(1e-300);
+            if score > best.1 {
+                best = (i, score);
+            }
+        }
+        let i = best.0;
+        let mid = 0.5 * (r.lo[i] + r.hi[i]);
+        let (mut left, mut right) = (r.clone(), r);
+        left.hi[i] = mid;
+        right.lo[i] = mid;
+        stack.push((left, depth + 1));
+        stack.push((right, depth + 1));
+    }
+    (Status::Certified { by: "bab".into() }, bab)
+}

@@ -1,0 +1,195 @@
+//! Soundness of the bound methods on random networks and boxes (proptest).
+//!
+//! Every sampled and every searched output of the f32 runtime lies inside
+//! every method's bounds; with the same intermediate bounds the LP is at
+//! least as tight as the linear bounds, and those at least as tight as IBP
+//! where they are built on it; branch and bound never certifies a property
+//! the counterexample search refuted.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use gpo_export::interp::{Action, Interpreter};
+use gpo_export::model::{ActionHead, Model, Provenance, MODEL_FORMAT, MODEL_VERSION};
+use gpo_export::network::Layer;
+use gpo_verify::bounds::ibp::Bounds;
+use gpo_verify::bounds::lp::LpStats;
+use gpo_verify::bounds::net::Net;
+use gpo_verify::bounds::{bound, certify, Options, Property, Status};
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn activation(i: usize) -> Layer {
+    match i % 7 {
+        0 => Layer::Relu,
+        1 => Layer::LeakyRelu { alpha: 0.1 },
+        2 => Layer::Tanh,
+        3 => Layer::Sigmoid,
+        4 => Layer::Silu,
+        5 => Layer::Elu { alpha: 1.0 },
+        _ => Layer::Tanh,
+    }
+}
+
+/// A random MLP `d → w → w → a` (optionally with a clipping normaliser in front).
+fn model(
+    seed: u64,
+    d: usize,
+    w: usize,
+    a: usize,
+    act: usize,
+    normalize: bool,
+    tanh_head: bool,
+) -> Model {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut dense = |i: usize, o: usize| Layer::Dense {
+        weight: (0..o)
+            .map(|_| {
+                (0..i)
+                    .map(|_| rng.gen_range(-1.0f32..1.0) * (2.0 / i as f32).sqrt())
+                    .collect()
+            })
+            .collect(),
+        bias: (0..o).map(|_| rng.gen_range(-0.3f32..0.3)).collect(),
+    };
+    let mut layers = Vec::new();
+    if normalize {
+        layers.push(Layer::Normalize {
+            mean: vec![0.2; d],
+            inv_std: vec![1.5; d],
+            clip: Some(2.0),
+        });
+    }
+    layers.extend([
+        dense(d, w),
+        activation(act),
+        dense(w, w),
+        activation(act + 1),
+        dense(w, a),
+    ]);
+    let (low, high) = (vec![-2.0; a], vec![2.0; a]);
+    Model {
+        format: MODEL_FORMAT.into(),
+        version: MODEL_VERSION,
+        provenance: Provenance {
+            checkpoint_sha256: "0".repeat(64),
+            task: "random".into(),
+            algo: "none".into(),
+            seed,
+            env_steps: 0,
+        },
+        obs_dim: d,
+        layers,
+        head: if tanh_head {
+            ActionHead::TanhGaussianMean { low, high }
+        } else {
+            ActionHead::GaussianMean { low, high }
+        },
+    }
+}
+
+fn region(seed: u64, d: usize, width: f64) -> Bounds {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 77);
+    let lo: Vec<f64> = (0..d).map(|_| rng.gen_range(-2.0..2.0)).collect();
+    let hi = lo.iter().map(|l| l + rng.gen_range(0.0..width)).collect();
+    Bounds { lo, hi }
+}
+
+/// The runtime's pre-head value `k` and action `k` at `x`.
+fn run(interp: &mut Interpreter, x: &[f64], k: usize) -> (f64, f32) {
+    let obs: Vec<f32> = x.iter().map(|v| *v as f32).collect();
+    let y = f64::from(interp.head_input(&obs).unwrap()[k]);
+    let a = match interp.act(&obs).unwrap() {
+        Action::Continuous(v) => v[k],
+        Action::Discrete(i) => i as f32,
+    };
+    (y, a)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    #[test]
+    fn samples_lie_inside_every_method(seed in any::<u64>(), act in 0usize..7, normalize in any::<bool>(),
+                                       tanh_head in any::<bool>(), width in 0.0f64..3.0) {
+        let (d, w, a) = (3, 8, 2);
+        let m = model(seed, d, w, a, act, normalize, tanh_head);
+        let net = Net::from_model(&m);
+        let r = region(seed, d, width);
+        let opts = Options::default();
+        let mut interp = Interpreter::new(&m).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for k in 0..a {
+            let mut stats = LpStats::default();
+            let b = bound(&net, &r, k, &opts, &mut stats);
+            let crown = b.crown.unwrap();
+            let lp = b.lp.clone().unwrap().unwrap();
+            // Tightness order on the pre-head value.
+            prop_assert!(crown.pre_head[0] >= b.ibp.pre_head[0] - 1e-9 && crown.pre_head[1] <= b.ibp.pre_head[1] + 1e-9);
+            prop_assert!(lp.pre_head[0] >= crown.pre_head[0] - 1e-9 && lp.pre_head[1] <= crown.pre_head[1] + 1e-9,
+                "lp {:?} vs crown {:?}", lp.pre_head, crown.pre_head);
+            let mut points: Vec<Vec<f64>> = (0..300).map(|_| (0..d).map(|i| rng.gen_range(r.lo[i]..=r.hi[i])).collect()).collect();
+            for c in 0..(1 << d) {
+                points.push((0..d).map(|i| if (c >> i) & 1 == 1 { r.hi[i] } else { r.lo[i] }).collect());
+            }
+            for x in &points {
+                let (y, act_k) = run(&mut interp, x, k);
+                for (name, mb) in [("ibp", b.ibp), ("crown", crown), ("lp", lp)] {
+                    prop_assert!(y >= mb.pre_head[0] && y <= mb.pre_head[1], "{name} pre-head {:?} misses {y} at {x:?}", mb.pre_head);
+                    prop_assert!(act_k >= mb.action[0] && act_k <= mb.action[1], "{name} action {:?} misses {act_k}", mb.action);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bab_never_certifies_a_refuted_property(seed in any::<u64>(), act in 0usize..7) {
+        let (d, w, a) = (2, 6, 1);
+        let m = model(seed, d, w, a, act, false, true);
+        let r = region(seed, d, 2.0);
+        let mut interp = Interpreter::new(&m).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        // The limits sit strictly inside the sampled range of actions.
+        let acts: Vec<f32> = (0..200).map(|_| {
+            let x: Vec<f64> = (0..d).map(|i| rng.gen_range(r.lo[i]..=r.hi[i])).collect();
+            run(&mut interp, &x, 0).1
+        }).collect();
+        let (mn, mx) = acts.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        prop_assume!(mx - mn > 1e-3);
+        let p = Property { name: "inside".into(), action: 0, low: mn + 0.25 * (mx - mn), high: mx - 0.25 * (mx - mn),
+                           obs_low: r.lo.clone(), obs_high: r.hi.clone() };
+        for attack in [true, false] {
+            // Without the search, branch and bound can only fail to prove (budget kept small).
+            let opts = Options { attack, max_branches: if attack { 200 } else { 24 }, time_limit_s: 5.0, ..Options::default() };
+            let res = certify(&m, &p, &opts).unwrap();
+            match &res.status {
+                Status::Certified { by } => prop_assert!(false, "certified by {by} a property sampling refutes"),
+                Status::Violated { counterexample } => {
+                    // Re-run: the action really leaves the limits.
+                    let (_, a) = run(&mut interp, &counterexample.obs.iter().map(|v| f64::from(*v)).collect::<Vec<_>>(), 0);
+                    prop_assert_eq!(a.to_bits(), counterexample.action.to_bits());
+                    prop_assert!(a < p.low || a > p.high);
+                }
+                Status::Unknown { .. } => prop_assert!(!attack, "the search should find what sampling found"),
+            }
+        }
+    }
+}
+
+#[test]
+fn wide_limits_are_certified_by_some_method() {
+    let m = model(3, 3, 8, 1, 2, true, false);
+    let p = Property {
+        name: "wide".into(),
+        action: 0,
+        low: -2.0,
+        high: 2.0,
+        obs_low: vec![-1.0; 3],
+        obs_high: vec![1.0; 3],
+    };
+    let res = certify(&m, &p, &Options::default()).unwrap();
+    assert!(
+        matches!(res.status, Status::Certified { .. }),
+        "{:?}",
+        res.status
+    );
+}
