@@ -33,7 +33,7 @@ enum Command {
     Rollout(commands::rollout::RolloutArgs),
     /// Freeze a checkpoint's learner and generate a `no_std` controller crate.
     Export(commands::export::ExportArgs),
-    /// Check an exported controller: replay logs through it.
+    /// Check an exported controller: replay logs through it, certify its action limits.
     #[command(subcommand)]
     Verify(commands::verify::VerifyCommand),
     /// List the tasks.

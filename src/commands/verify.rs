@@ -1,4 +1,4 @@
-//! `gpo verify replay`: does the exported controller act as the log says it should?
+//! `gpo verify replay` (does the exported controller act as the log says?) and `gpo verify bounds` (does every action stay within its limits?).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -7,6 +7,8 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 
 use gpo_export::model::Model;
+use gpo_verify::bounds::certificate::Certificate;
+use gpo_verify::bounds::{certify, spec, Status};
 use gpo_verify::log::ros2::{read_ros2, JointField, Selection};
 use gpo_verify::log::{read_log, LogError, Reference};
 use gpo_verify::replay::harness::CrateController;
@@ -17,6 +19,22 @@ use gpo_verify::replay::{replay, Controller, InterpreterController, Report, Tole
 pub enum VerifyCommand {
     /// Replay a log's observations through a controller and compare its actions with the log's.
     Replay(ReplayArgs),
+    /// Prove that actions stay within their limits for every observation in a box (spec.toml).
+    Bounds(BoundsArgs),
+}
+
+/// Arguments of `gpo verify bounds`.
+#[derive(Debug, Args)]
+pub struct BoundsArgs {
+    /// The frozen model (`model.json`).
+    #[arg(long, value_name = "FILE")]
+    model: PathBuf,
+    /// The properties (see `gpo-verify`'s `bounds::spec` for the format).
+    #[arg(long, value_name = "FILE")]
+    spec: PathBuf,
+    /// Also write the certificate as JSON.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
 }
 
 /// Arguments of `gpo verify replay`.
@@ -105,6 +123,7 @@ fn parse_tolerance(spec: &str) -> Result<Tolerance> {
 pub fn run(cmd: &VerifyCommand) -> Result<ExitCode> {
     match cmd {
         VerifyCommand::Replay(args) => run_replay(args),
+        VerifyCommand::Bounds(args) => run_bounds(args),
     }
 }
 
@@ -176,6 +195,78 @@ fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
         eprintln!("{n}");
     }
     finish(&report, args.json.as_ref(), args.junit.as_ref())
+}
+
+fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
+    let start = std::time::Instant::now();
+    let model = Model::load(&args.model)?;
+    let spec = spec::load(&args.spec, &model)?;
+    let mut results = Vec::new();
+    for p in &spec.properties {
+        let r = certify(&model, p, &spec.options)
+            .with_context(|| format!("{}: the model is invalid", args.model.display()))?;
+        let fmt = |b: Option<[f32; 2]>| {
+            b.map_or("—".to_string(), |b| format!("[{:.6}, {:.6}]", b[0], b[1]))
+        };
+        let lp = match &r.bounds.lp {
+            Some(Ok(m)) => fmt(Some(m.action)),
+            Some(Err(e)) => format!("({e})"),
+            None => "—".into(),
+        };
+        println!("{}: action {} in [{}, {}]", p.name, p.action, p.low, p.high);
+        println!(
+            "  ibp {}  crown {}  lp {}",
+            fmt(Some(r.bounds.ibp.action)),
+            fmt(r.bounds.crown.map(|c| c.action)),
+            lp
+        );
+        if let Some(b) = &r.bab {
+            println!(
+                "  branch and bound: {} branches, {} proved, {} open, depth {}",
+                b.branches, b.certified, b.open, b.depth
+            );
+        }
+        match &r.status {
+            Status::Certified { by } => println!("  CERTIFIED by {by} ({:.2} s)", r.seconds),
+            Status::Violated { counterexample: c } => println!(
+                "  VIOLATED: obs {:?}{} gives action {} ({:.2} s)",
+                c.obs,
+                if c.hidden.is_empty() {
+                    String::new()
+                } else {
+                    format!(" with hidden state {:?}", c.hidden)
+                },
+                c.action,
+                r.seconds
+            ),
+            Status::Unknown { reason } => println!("  UNKNOWN: {reason}"),
+        }
+        results.push(r);
+    }
+    let cert = Certificate::new(
+        model.sha256()?,
+        args.model.display().to_string(),
+        args.spec.display().to_string(),
+        spec.options,
+        results,
+        start.elapsed().as_secs_f64(),
+    );
+    if let Some(p) = &args.json {
+        Report::write(p, &cert.to_json())
+            .with_context(|| format!("{}: writing the certificate", p.display()))?;
+    }
+    let n = cert.properties.len();
+    let ok = cert
+        .properties
+        .iter()
+        .filter(|p| matches!(p.status, Status::Certified { .. }))
+        .count();
+    println!("{ok} of {n} properties certified");
+    Ok(if cert.all_certified {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 /// Prints the report, writes the requested files, and picks the exit code.

@@ -193,3 +193,88 @@ fn wide_limits_are_certified_by_some_method() {
         res.status
     );
 }
+
+/// A continuous GRU policy `d → 6 (tanh) → GRU 5 → a`.
+fn gru_model(seed: u64, d: usize, a: usize) -> Model {
+    let mut m = model(seed, d, 6, a, 2, false, true);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 5);
+    let mut mat = |r: usize, c: usize| -> Vec<Vec<f32>> {
+        (0..r)
+            .map(|_| (0..c).map(|_| rng.gen_range(-0.8f32..0.8)).collect())
+            .collect()
+    };
+    let (w_ih, w_hh) = (mat(15, 6), mat(15, 5));
+    let b = mat(2, 15);
+    let out = mat(a, 5);
+    m.layers = vec![
+        m.layers[0].clone(),
+        Layer::Tanh,
+        Layer::Gru {
+            weight_ih: w_ih,
+            weight_hh: w_hh,
+            bias_ih: b[0].clone(),
+            bias_hh: b[1].clone(),
+        },
+        Layer::Dense {
+            weight: out,
+            bias: vec![0.1; a],
+        },
+    ];
+    m
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    // One step over every hidden state in [−1, 1]^H: samples of (obs, h) stay inside.
+    #[test]
+    fn gru_one_step_bounds_hold(seed in any::<u64>(), width in 0.0f64..2.0) {
+        let (d, a) = (3, 2);
+        let m = gru_model(seed, d, a);
+        let net = Net::from_model(&m);
+        prop_assert!(net.recurrent());
+        let r = region(seed, d, width);
+        let mut interp = Interpreter::new(&m).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for k in 0..a {
+            let mut stats = LpStats::default();
+            let b = bound(&net, &r, k, &Options::default(), &mut stats);
+            for _ in 0..200 {
+                let obs: Vec<f32> = (0..d).map(|i| rng.gen_range(r.lo[i]..=r.hi[i]) as f32).collect();
+                interp.reset();
+                for h in interp.state_mut()[0].iter_mut() {
+                    *h = rng.gen_range(-1.0f32..=1.0);
+                }
+                let act_k = interp.act(&obs).unwrap().to_vec()[k];
+                for mb in [Some(b.ibp), b.crown, b.lp.clone().and_then(Result::ok)].into_iter().flatten() {
+                    prop_assert!(act_k >= mb.action[0] && act_k <= mb.action[1], "{:?} misses {act_k}", mb.action);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn gru_counterexample_carries_its_hidden_state() {
+    let m = gru_model(11, 3, 1);
+    let p = Property {
+        name: "tight".into(),
+        action: 0,
+        low: -0.01,
+        high: 0.01,
+        obs_low: vec![-1.0; 3],
+        obs_high: vec![1.0; 3],
+    };
+    let res = certify(&m, &p, &Options::default()).unwrap();
+    let Status::Violated { counterexample } = res.status else {
+        panic!("{:?}", res.status)
+    };
+    assert_eq!(counterexample.hidden.len(), 1);
+    assert_eq!(counterexample.hidden[0].len(), 5);
+    let mut interp = Interpreter::new(&m).unwrap();
+    interp.state_mut()[0].copy_from_slice(&counterexample.hidden[0]);
+    let a = interp.act(&counterexample.obs).unwrap().to_vec()[0];
+    assert_eq!(a.to_bits(), counterexample.action.to_bits());
+    assert!(!(-0.01..=0.01).contains(&a));
+    assert_eq!(res.hidden_box, Some([-1.0, 1.0]));
+}
