@@ -32,6 +32,9 @@ pub struct BoundsArgs {
     /// The properties (see `gpo-verify`'s `bounds::spec` for the format).
     #[arg(long, value_name = "FILE")]
     spec: PathBuf,
+    /// Methods to run, overriding the spec's `options.methods` (any of ibp, crown, lp, lp-tighten, bab, attack).
+    #[arg(long, value_name = "LIST", value_delimiter = ',')]
+    methods: Option<Vec<String>>,
     /// Also write the certificate as JSON.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
@@ -200,7 +203,20 @@ fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
 fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
     let start = std::time::Instant::now();
     let model = Model::load(&args.model)?;
-    let spec = spec::load(&args.spec, &model)?;
+    let mut spec = spec::load(&args.spec, &model)?;
+    if let Some(m) = &args.methods {
+        let known = ["ibp", "crown", "lp", "lp-tighten", "bab", "attack"];
+        if let Some(bad) = m.iter().find(|x| !known.contains(&x.as_str())) {
+            bail!("--methods: {bad:?} is not a method ({})", known.join(", "));
+        }
+        let has = |x: &str| m.iter().any(|y| y == x);
+        let o = &mut spec.options;
+        o.crown = has("crown");
+        o.lp_tighten = has("lp-tighten");
+        o.lp = has("lp") || o.lp_tighten;
+        o.bab = has("bab");
+        o.attack = has("attack");
+    }
     let mut results = Vec::new();
     for p in &spec.properties {
         let r = certify(&model, p, &spec.options)

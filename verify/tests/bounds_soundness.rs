@@ -10,6 +10,7 @@
 use gpo_export::interp::{Action, Interpreter};
 use gpo_export::model::{ActionHead, Model, Provenance, MODEL_FORMAT, MODEL_VERSION};
 use gpo_export::network::Layer;
+use gpo_verify::bounds::attack::{self, Probe};
 use gpo_verify::bounds::ibp::Bounds;
 use gpo_verify::bounds::lp::LpStats;
 use gpo_verify::bounds::net::Net;
@@ -130,6 +131,12 @@ proptest! {
             let mut points: Vec<Vec<f64>> = (0..300).map(|_| (0..d).map(|i| rng.gen_range(r.lo[i]..=r.hi[i])).collect()).collect();
             for c in 0..(1 << d) {
                 points.push((0..d).map(|i| if (c >> i) & 1 == 1 { r.hi[i] } else { r.lo[i] }).collect());
+            }
+            // Projected gradient ascent cannot leave any method's action bounds either.
+            for mb in [b.ibp, crown, lp] {
+                let mut probe = Probe { interp: &mut interp, k, hidden: vec![], evaluations: 0 };
+                let escaped = attack::search(&mut probe, &r, mb.action[0], mb.action[1], 32, 20, seed);
+                prop_assert!(escaped.is_none(), "search left {:?}: {escaped:?}", mb.action);
             }
             for x in &points {
                 let (y, act_k) = run(&mut interp, x, k);

@@ -329,6 +329,17 @@ fn within(b: [f32; 2], low: f32, high: f32) -> bool {
     b[0] >= low && b[1] <= high
 }
 
+/// Re-runs a counterexample on a fresh interpreter: `Some` only if the
+/// controller's action there really leaves the limits (and is the one reported).
+fn confirm(model: &Model, p: &Property, cx: Point) -> Option<Point> {
+    let mut interp = Interpreter::new(model).ok()?;
+    for (s, h) in interp.state_mut().iter_mut().zip(&cx.hidden) {
+        s.copy_from_slice(h);
+    }
+    let a = interp.act(&cx.obs).ok()?.to_vec().get(p.action).copied()?;
+    (a.to_bits() == cx.action.to_bits() && !(a >= p.low && a <= p.high)).then_some(cx)
+}
+
 /// Certifies one property of `model`.
 pub fn certify(
     model: &Model,
@@ -371,7 +382,7 @@ pub fn certify(
         seconds: start.elapsed().as_secs_f64(),
     };
     if opts.attack {
-        if let Some(cx) = attack::search(
+        let found = attack::search(
             &mut probe,
             &full(&region),
             p.low,
@@ -379,7 +390,8 @@ pub fn certify(
             512,
             40,
             opts.seed,
-        ) {
+        );
+        if let Some(cx) = found.and_then(|cx| confirm(model, p, cx)) {
             let n = probe.evaluations;
             return Ok(finish(
                 Status::Violated { counterexample: cx },
@@ -415,8 +427,16 @@ pub fn certify(
         );
         return Ok(finish(Status::Unknown { reason }, None, stats, n));
     }
-    let (status, bab) =
+    let (mut status, bab) =
         branch_and_bound(&net, &region, p, opts, &mut probe, &full, &mut stats, start);
+    if let Status::Violated { counterexample } = status {
+        status = match confirm(model, p, counterexample) {
+            Some(cx) => Status::Violated { counterexample: cx },
+            None => Status::Unknown {
+                reason: "a candidate counterexample did not reproduce on the interpreter".into(),
+            },
+        };
+    }
     let n = probe.evaluations;
     Ok(finish(status, Some(bab), stats, n))
 }
