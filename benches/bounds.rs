@@ -1,0 +1,130 @@
+//! Bound tightness and cost per method, in one run: `cargo bench --bench bounds`.
+//!
+//! Two random networks (He-scaled weights, a box of half-width 0.1 around a
+//! random point): a 32→256→256→8 ReLU net (IBP, linear bounds, LP) and an
+//! 8→64→64→2 tanh net (also LP tightening of the hidden layers). For output 0
+//! it prints each method's width, its ratio to the width seen in 20 000
+//! samples of the f32 runtime (a lower bound on the true width), and its time.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::time::Instant;
+
+use gpo_export::interp::Interpreter;
+use gpo_export::model::{ActionHead, Model, Provenance, MODEL_FORMAT, MODEL_VERSION};
+use gpo_export::network::Layer;
+use gpo_verify::bounds::ibp::Bounds;
+use gpo_verify::bounds::lp::LpStats;
+use gpo_verify::bounds::net::Net;
+use gpo_verify::bounds::{bound, Options};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn net(sizes: &[usize], act: &Layer, seed: u64) -> Model {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut layers = Vec::new();
+    for (i, w) in sizes.windows(2).enumerate() {
+        let s = (2.0 / w[0] as f32).sqrt();
+        layers.push(Layer::Dense {
+            weight: (0..w[1])
+                .map(|_| (0..w[0]).map(|_| rng.gen_range(-1.0f32..1.0) * s).collect())
+                .collect(),
+            bias: (0..w[1]).map(|_| rng.gen_range(-0.1f32..0.1)).collect(),
+        });
+        if i + 2 < sizes.len() {
+            layers.push(act.clone());
+        }
+    }
+    let a = *sizes.last().unwrap();
+    Model {
+        format: MODEL_FORMAT.into(),
+        version: MODEL_VERSION,
+        provenance: Provenance {
+            checkpoint_sha256: "0".repeat(64),
+            task: "bench".into(),
+            algo: "none".into(),
+            seed,
+            env_steps: 0,
+        },
+        obs_dim: sizes[0],
+        layers,
+        head: ActionHead::GaussianMean {
+            low: vec![-1e6; a],
+            high: vec![1e6; a],
+        },
+    }
+}
+
+fn run(name: &str, model: &Model, tighten: bool) {
+    let d = model.obs_dim;
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let centre: Vec<f64> = (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect();
+    let region = Bounds {
+        lo: centre.iter().map(|c| c - 0.1).collect(),
+        hi: centre.iter().map(|c| c + 0.1).collect(),
+    };
+    let mut interp = Interpreter::new(model).unwrap();
+    let t = Instant::now();
+    let (mut mn, mut mx) = (f64::INFINITY, f64::NEG_INFINITY);
+    for _ in 0..20_000 {
+        let x: Vec<f32> = (0..d)
+            .map(|i| rng.gen_range(region.lo[i]..=region.hi[i]) as f32)
+            .collect();
+        let y = f64::from(interp.head_input(&x).unwrap()[0]);
+        mn = mn.min(y);
+        mx = mx.max(y);
+    }
+    let sampled = mx - mn;
+    println!(
+        "{name}: sampled width {sampled:.4} ({:.2} s for 20 000 samples)",
+        t.elapsed().as_secs_f64()
+    );
+    let net = Net::from_model(model);
+    let only = |crown, lp, lp_tighten| Options {
+        crown,
+        lp,
+        lp_tighten,
+        bab: false,
+        attack: false,
+        ..Options::default()
+    };
+    let mut methods = vec![
+        ("ibp", only(false, false, false)),
+        ("crown", only(true, false, false)),
+        ("lp", only(false, true, false)),
+    ];
+    if tighten {
+        methods.push(("lp + tightening", only(false, true, true)));
+    }
+    for (label, opts) in methods {
+        let mut stats = LpStats::default();
+        let t = Instant::now();
+        let b = bound(&net, &region, 0, &opts, &mut stats);
+        let secs = t.elapsed().as_secs_f64();
+        let w = match label {
+            "ibp" => b.ibp.pre_head,
+            "crown" => b.crown.unwrap().pre_head,
+            _ => b.lp.unwrap().unwrap().pre_head,
+        };
+        let width = w[1] - w[0];
+        println!(
+            "  {label:<16} width {width:>10.4}  {:>8.1}× sampled  {secs:>8.3} s  {} LPs, {} variables, {} constraints",
+            width / sampled,
+            stats.solves,
+            stats.variables,
+            stats.constraints
+        );
+    }
+}
+
+fn main() {
+    run(
+        "32→256→256→8 ReLU",
+        &net(&[32, 256, 256, 8], &Layer::Relu, 7),
+        false,
+    );
+    run(
+        "8→64→64→2 tanh",
+        &net(&[8, 64, 64, 2], &Layer::Tanh, 8),
+        true,
+    );
+}
