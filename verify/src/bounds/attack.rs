@@ -60,6 +60,32 @@ impl Probe<'_> {
     }
 }
 
+/// Moves every coordinate to an f32 value inside the region (the controller
+/// reads f32, and rounding to nearest could leave the box by half an ulp).
+fn snap(x: &mut [f64], region: &Bounds) {
+    for (i, v) in x.iter_mut().enumerate() {
+        let (lo, hi) = (region.lo[i], region.hi[i]);
+        let mut f = v.clamp(lo, hi) as f32;
+        if f64::from(f) < lo {
+            f = f32::from_bits(if f >= 0.0 {
+                f.to_bits() + 1
+            } else {
+                f.to_bits() - 1
+            });
+        }
+        if f64::from(f) > hi {
+            f = f32::from_bits(if f > 0.0 {
+                f.to_bits() - 1
+            } else {
+                f.to_bits() + 1
+            });
+        }
+        if f64::from(f) >= lo && f64::from(f) <= hi {
+            *v = f64::from(f);
+        }
+    }
+}
+
 /// Searches `region` (obs dims then hidden dims) for an action outside `[low, high]`.
 pub fn search(
     probe: &mut Probe<'_>,
@@ -115,7 +141,8 @@ pub fn search(
         );
     }
     let mut scored: Vec<(f32, Vec<f64>)> = Vec::with_capacity(starts.len());
-    for x in starts {
+    for mut x in starts {
+        snap(&mut x, region);
         let (a, _, _) = probe.eval(&x);
         if violates(a) {
             return Some(point(probe, &x));

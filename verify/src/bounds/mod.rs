@@ -332,6 +332,15 @@ fn within(b: [f32; 2], low: f32, high: f32) -> bool {
 /// Re-runs a counterexample on a fresh interpreter: `Some` only if the
 /// controller's action there really leaves the limits (and is the one reported).
 fn confirm(model: &Model, p: &Property, cx: Point) -> Option<Point> {
+    let inside = cx
+        .obs
+        .iter()
+        .enumerate()
+        .all(|(i, v)| f64::from(*v) >= p.obs_low[i] && f64::from(*v) <= p.obs_high[i])
+        && cx.hidden.iter().flatten().all(|h| (-1.0..=1.0).contains(h));
+    if !inside {
+        return None;
+    }
     let mut interp = Interpreter::new(model).ok()?;
     for (s, h) in interp.state_mut().iter_mut().zip(&cx.hidden) {
         s.copy_from_slice(h);

@@ -3,11 +3,11 @@
 //! The relaxation is a pair of parallel lines `k·x + c_lo ≤ f(x) ≤ k·x + c_hi`
 //! with `k` the chord slope. The offsets are the exact extrema of
 //! `g = f − k·x` on `[l, u]`: at the kinks and ends for piecewise-linear
-//! activations; for smooth ones, the extrema over a grid of `N` points plus
-//! `h²/8·max|f''|` (at an interior extremum `g' = 0`, and the nearest grid
-//! point is within `h/2`). Where `f` is convex or concave on `[l, u]` these
-//! are exactly the chord and the tangent of slope `k` (the usual CROWN pair);
-//! across an inflection they stay sound.
+//! activations; where a smooth `f` is convex or concave on `[l, u]`, the
+//! chord and the tangent of slope `k` (the usual CROWN pair; the tangent point
+//! solves `f' = k` by bisection); across an inflection, the extrema over a
+//! grid of `N` points plus `h²/8·max|f''|` (at an interior extremum `g' = 0`,
+//! and the nearest grid point is within `h/2`).
 
 use super::net::Act;
 
@@ -25,29 +25,82 @@ pub struct Lines {
     pub hi: f64,
 }
 
+/// `Some(true)` if `f` is convex on `[l, u]`, `Some(false)` if concave, `None` if neither (or unknown).
+fn convexity(f: Act, l: f64, u: f64) -> Option<bool> {
+    match f {
+        Act::Tanh | Act::Sigmoid => {
+            if u <= 0.0 {
+                Some(true)
+            } else if l >= 0.0 {
+                Some(false)
+            } else {
+                None
+            }
+        }
+        // f'' = α·eˣ below 0 and 0 above; the kink at 0 is convex iff α ≤ 1.
+        Act::Elu(a) if a > 0.0 && (a <= 1.0 || u <= 0.0 || l >= 0.0) => Some(true),
+        // Inflections where x·tanh(x/2) = 2, at ±2.39936…
+        Act::Silu => {
+            if l >= -2.399 && u <= 2.399 {
+                Some(true)
+            } else if l >= 2.4 || u <= -2.4 {
+                Some(false)
+            } else {
+                None
+            }
+        }
+        _ => None,
+    }
+}
+
+/// Where `f' = k` on `[l, u]`, for `f'` monotone there (bisection).
+fn tangent_point(f: Act, k: f64, l: f64, u: f64, increasing: bool) -> f64 {
+    let (mut a, mut b) = (l, u);
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if (f.df(m) < k) == increasing {
+            a = m;
+        } else {
+            b = m;
+        }
+        if b - a <= 1e-15 * (a.abs() + b.abs()).max(1e-300) {
+            break;
+        }
+    }
+    0.5 * (a + b)
+}
+
 /// Extrema of `g(x) = f(x) − k·x` on `[l, u]`, sound (widened where sampled).
 fn extrema(f: Act, k: f64, l: f64, u: f64) -> (f64, f64) {
     let g = |x: f64| f.f(x) - k * x;
     let (mut lo, mut hi) = (g(l).min(g(u)), g(l).max(g(u)));
-    match f.breakpoints() {
-        Some(points) => {
-            for p in points.into_iter().filter(|p| *p > l && *p < u) {
-                lo = lo.min(g(p));
-                hi = hi.max(g(p));
-            }
-            (lo, hi)
+    if let Some(points) = f.breakpoints() {
+        for p in points.into_iter().filter(|p| *p > l && *p < u) {
+            lo = lo.min(g(p));
+            hi = hi.max(g(p));
         }
-        None => {
-            let h = (u - l) / (N - 1) as f64;
-            for i in 1..N - 1 {
-                let v = g(l + h * i as f64);
-                lo = lo.min(v);
-                hi = hi.max(v);
-            }
-            let slack = h * h / 8.0 * f.curvature();
-            (lo - slack, hi + slack)
-        }
+        return (lo, hi);
     }
+    // Convex (concave) f: g's maximum (minimum) is at an end; the other
+    // extremum is where f' = k, the tangent point, found to ~1e-15.
+    if let Some(convex) = convexity(f, l, u) {
+        let x = tangent_point(f, k, l, u, convex);
+        let v = g(x);
+        let slack = 1e-12 * (v.abs() + k.abs() * x.abs() + 1.0);
+        return if convex {
+            (lo.min(v) - slack, hi)
+        } else {
+            (lo, hi.max(v) + slack)
+        };
+    }
+    let h = (u - l) / (N - 1) as f64;
+    for i in 1..N - 1 {
+        let v = g(l + h * i as f64);
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    let slack = h * h / 8.0 * f.curvature();
+    (lo - slack, hi + slack)
 }
 
 /// Rounding of the f64 evaluations themselves (a few ulps of the magnitudes involved).
@@ -63,7 +116,12 @@ fn f64_slack(f: Act, l: f64, u: f64) -> f64 {
 
 /// The range of the runtime's `f` over `[l, u]`.
 pub fn range(f: Act, l: f64, u: f64) -> (f64, f64) {
-    let (lo, hi) = extrema(f, 0.0, l, u);
+    // Every activation but SiLU is monotone: its range is [f(l), f(u)].
+    let (lo, hi) = if f == Act::Silu {
+        extrema(f, 0.0, l, u)
+    } else {
+        (f.f(l), f.f(u))
+    };
     let e = f.f32_error(lo, hi) + f64_slack(f, l, u);
     let (mut lo, mut hi) = (lo - e, hi + e);
     // Monotone activations: the exact range is [f(l), f(u)]; keep what the
@@ -105,9 +163,10 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    // Parameters exactly representable in f32, as they are in a model.
     const ACTS: [Act; 7] = [
         Act::Relu,
-        Act::LeakyRelu(0.01),
+        Act::LeakyRelu(0.009999999776482582),
         Act::Tanh,
         Act::Sigmoid,
         Act::Silu,
@@ -154,7 +213,12 @@ mod tests {
         let lin = lines(Act::Tanh, 0.5, 2.0);
         let chord_at_l = 0.5f64.tanh();
         assert!((lin.k * 0.5 + lin.lo - chord_at_l).abs() < 1e-6);
-        assert!(lin.hi > lin.lo);
+        let x = tangent_point(Act::Tanh, lin.k, 0.5, 2.0, false);
+        assert!((Act::Tanh.df(x) - lin.k).abs() < 1e-12);
+        assert!(
+            (lin.k * x + lin.hi - x.tanh()).abs() < 1e-6,
+            "the upper line touches tanh"
+        );
         // ReLU across 0: chord above, the parallel line through the origin below.
         let lin = lines(Act::Relu, -1.0, 3.0);
         assert!(
