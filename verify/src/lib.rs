@@ -1,10 +1,14 @@
-//! `gpo-verify`: MCAP step logs and replay equivalence for exported controllers (bound certification comes next).
+//! `gpo-verify`: MCAP step logs, replay equivalence and action-bound certification for exported controllers.
 //!
 //! - [`log`]: the `/gpo/step` MCAP format, its writer, a reader that
 //!   verifies CRCs before it parses and never panics on a damaged file,
 //!   index-based reading, and ROS 2 bags.
 //! - [`replay`]: runs a log through [`gpo_export::interp::Interpreter`] or a
 //!   generated crate and reports the first divergence.
+//! - [`bounds`]: certifies that an action stays within its limits over an
+//!   observation box (IBP, linear bounds, the clarabel LP with a dual-rigorous
+//!   optimum, branch and bound, counterexample search), `spec.toml` and
+//!   `certificate.json`.
 
 pub mod bounds;
 pub mod log;

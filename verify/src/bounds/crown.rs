@@ -11,7 +11,7 @@
 
 use nalgebra::DMatrix;
 
-use super::ibp::{affine_rounding, Bounds};
+use super::ibp::{self, affine_rounding, Bounds};
 use super::net::Op;
 use super::relax::{self, Lines};
 
@@ -113,14 +113,8 @@ pub fn crown_with(ops: &[Op], input: &Bounds, ibp: &[Bounds], tighten: &mut Tigh
                     .zip(&cur.hi)
                     .map(|(l, h)| relax::lines(*f, *l, *h))
                     .collect();
-                let (lo, hi) = cur
-                    .lo
-                    .iter()
-                    .zip(&cur.hi)
-                    .map(|(l, h)| relax::range(*f, *l, *h))
-                    .unzip();
                 lines.push(Some(ls));
-                Bounds { lo, hi }
+                ibp::activation(*f, cur)
             }
             Op::Affine { b, .. } => {
                 lines.push(None);

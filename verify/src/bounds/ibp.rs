@@ -2,7 +2,7 @@
 
 use nalgebra::DMatrix;
 
-use super::net::{gamma, Op};
+use super::net::{gamma, Act, Op};
 use super::relax;
 
 /// A box `[lo, hi]`.
@@ -92,6 +92,17 @@ pub fn affine(w: &DMatrix<f64>, b: &[f64], input: &Bounds) -> Bounds {
     Bounds { lo, hi }
 }
 
+/// The runtime's activation `f` over a box, side by side.
+pub fn activation(f: Act, input: &Bounds) -> Bounds {
+    let (lo, hi) = input
+        .lo
+        .iter()
+        .zip(&input.hi)
+        .map(|(l, h)| relax::range(f, *l, *h))
+        .unzip();
+    Bounds { lo, hi }
+}
+
 /// The box before every operation and after the last: `out[0]` is `input`.
 pub fn propagate(ops: &[Op], input: &Bounds) -> Vec<Bounds> {
     let mut out = vec![input.clone()];
@@ -99,15 +110,7 @@ pub fn propagate(ops: &[Op], input: &Bounds) -> Vec<Bounds> {
         let cur = out.last().cloned().unwrap_or_else(|| input.clone());
         let next = match op {
             Op::Affine { w, b } => affine(w, b, &cur),
-            Op::Act(f) => {
-                let (lo, hi) = cur
-                    .lo
-                    .iter()
-                    .zip(&cur.hi)
-                    .map(|(l, h)| relax::range(*f, *l, *h))
-                    .unzip();
-                Bounds { lo, hi }
-            }
+            Op::Act(f) => activation(*f, &cur),
         };
         out.push(next);
     }
