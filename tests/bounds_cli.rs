@@ -111,7 +111,28 @@ fn certifies_and_refutes_a_trained_policy() {
     for m in ["ibp", "crown"] {
         assert!(first["bounds"][m]["action"].is_array(), "{first}");
     }
-    assert!(first["bounds"]["lp"]["Ok"]["action"].is_array(), "{first}");
+    assert_eq!(first["bounds"]["lp"]["status"], "solved", "{first}");
+    assert!(first["bounds"]["lp"]["action"].is_array(), "{first}");
+
+    // Each method alone, from the command line.
+    for (m, shown) in [
+        ("ibp", "crown —  lp —"),
+        ("crown", "lp —"),
+        ("lp", "crown —"),
+    ] {
+        let (code, out, err) = gpo(&[
+            "verify",
+            "bounds",
+            "--model",
+            p(&model_path),
+            "--spec",
+            p(&spec),
+            "--methods",
+            m,
+        ]);
+        assert!(code == 0 || code == 1, "{out}\n{err}");
+        assert!(out.contains(shown), "--methods {m}: {out}");
+    }
 
     // Limits inside the observed range of actions: violated, with a point that really violates.
     let tight = d.join("tight.toml");

@@ -74,6 +74,16 @@ impl Lp {
     /// Builds the LP of `ops` (bounds before each op and after the last in
     /// `bounds`, lines for each activation in `lines`).
     pub fn new(ops: &[Op], bounds: &[Bounds], lines: &[Option<Vec<Lines>>]) -> Result<Lp, LpError> {
+        Lp::with_max_iter(ops, bounds, lines, 200)
+    }
+
+    /// [`Lp::new`] with an interior-point iteration budget.
+    pub fn with_max_iter(
+        ops: &[Op],
+        bounds: &[Bounds],
+        lines: &[Option<Vec<Lines>>],
+        max_iter: u32,
+    ) -> Result<Lp, LpError> {
         let mut offsets = vec![0usize];
         for b in bounds.iter().take(ops.len() + 1) {
             let last = *offsets.last().unwrap_or(&0);
@@ -153,7 +163,7 @@ impl Lp {
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .presolve_enable(false)
-            .max_iter(200)
+            .max_iter(max_iter)
             .build()
             .map_err(|e| LpError::Setup(e.to_string()))?;
         let q = vec![0.0; n];
@@ -226,5 +236,61 @@ impl Lp {
         q[self.out_start + k] = -1.0;
         let hi = -self.minimize(&q, stats)?;
         Ok((lo, hi))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+    use crate::bounds::crown::crown;
+    use crate::bounds::ibp::propagate;
+    use nalgebra::DMatrix;
+
+    fn small() -> (Vec<Op>, Bounds) {
+        let ops = vec![
+            Op::Affine {
+                w: DMatrix::from_row_slice(2, 2, &[1.0, -2.0, 0.5, 1.5]),
+                b: vec![0.1, -0.2],
+            },
+            Op::Act(Act::Relu),
+            Op::Affine {
+                w: DMatrix::from_row_slice(1, 2, &[1.0, -1.0]),
+                b: vec![0.0],
+            },
+        ];
+        (
+            ops,
+            Bounds {
+                lo: vec![-1.0, -1.0],
+                hi: vec![1.0, 1.0],
+            },
+        )
+    }
+
+    #[test]
+    fn a_stopped_solver_gives_a_status_not_a_bound() {
+        let (ops, input) = small();
+        let c = crown(&ops, &input, &propagate(&ops, &input));
+        let mut stats = LpStats::default();
+        let mut lp = Lp::with_max_iter(&ops, &c.bounds, &c.lines, 1).unwrap();
+        match lp.output_bounds(0, &mut stats) {
+            Err(LpError::Status(s)) => assert_eq!(s, "MaxIterations"),
+            other => panic!("{other:?}"),
+        }
+        let mut lp = Lp::new(&ops, &c.bounds, &c.lines).unwrap();
+        let (lo, hi) = lp.output_bounds(0, &mut stats).unwrap();
+        // The exact range on a grid lies inside the rigorous bound.
+        for i in 0..=50 {
+            for j in 0..=50 {
+                let (x, y) = (-1.0 + i as f64 / 25.0, -1.0 + j as f64 / 25.0);
+                let h = [
+                    (x - 2.0 * y + 0.1).max(0.0),
+                    (0.5 * x + 1.5 * y - 0.2).max(0.0),
+                ];
+                let out = h[0] - h[1];
+                assert!(out >= lo && out <= hi, "{out} outside [{lo}, {hi}]");
+            }
+        }
     }
 }

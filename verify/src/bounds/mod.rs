@@ -102,8 +102,33 @@ pub struct Bounded {
     pub ibp: MethodBound,
     /// Linear bounds, if run.
     pub crown: Option<MethodBound>,
-    /// LP, if run: a bound, or why there is none.
+    /// LP, if run: a bound, or why there is none. In JSON
+    /// `{"status": "solved", "pre_head", "action"}` or `{"status": "failed", "reason"}`.
+    #[serde(serialize_with = "lp_json")]
     pub lp: Option<Result<MethodBound, String>>,
+}
+
+fn lp_json<S: serde::Serializer>(
+    lp: &Option<Result<MethodBound, String>>,
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    match lp {
+        None => s.serialize_none(),
+        Some(Ok(m)) => {
+            let mut map = s.serialize_map(Some(3))?;
+            map.serialize_entry("status", "solved")?;
+            map.serialize_entry("pre_head", &m.pre_head)?;
+            map.serialize_entry("action", &m.action)?;
+            map.end()
+        }
+        Some(Err(reason)) => {
+            let mut map = s.serialize_map(Some(2))?;
+            map.serialize_entry("status", "failed")?;
+            map.serialize_entry("reason", reason)?;
+            map.end()
+        }
+    }
 }
 
 impl Bounded {
