@@ -50,11 +50,20 @@ fn main() -> ExitCode {
         Command::Rollout(args) => commands::rollout::run(&args),
         Command::Export(args) => commands::export::run(&args),
         Command::Verify(cmd) => commands::verify::run(&cmd),
-        Command::Tasks => Ok(commands::train::tasks()),
-        Command::Algos => Ok(commands::train::algos()),
+        Command::Tasks => commands::train::tasks(),
+        Command::Algos => commands::train::algos(),
     };
     match result {
         Ok(code) => code,
+        // The reader of our output went away (`| head`): end as a process
+        // killed by SIGPIPE would (128 + 13), without claiming success.
+        Err(e)
+            if e.root_cause()
+                .downcast_ref::<std::io::Error>()
+                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe) =>
+        {
+            ExitCode::from(141)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(2)

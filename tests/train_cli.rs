@@ -248,3 +248,31 @@ fn noise_applies_to_simulated_tasks_only_and_is_recorded() {
     ]);
     assert_eq!(code, 0, "{err}");
 }
+
+/// A closed stdout (`gpo tasks | head -1`) ends the command quietly, as SIGPIPE would, instead of panicking.
+#[test]
+fn closed_stdout_is_not_a_panic() {
+    use std::io::Read;
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gpo"))
+        .arg("tasks")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Read nothing and close the pipe at once.
+    drop(child.stdout.take());
+    let status = child.wait().unwrap();
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        status.code() == Some(141) || status.code() == Some(0),
+        "{status:?}: {err}"
+    );
+}

@@ -113,13 +113,13 @@ pub fn run(args: &ExportArgs) -> Result<ExitCode> {
     };
     let generated = codegen::generate(&model, &opts)?;
     codegen::write(&out, &generated, args.force)?;
-    println!(
+    say!(
         "wrote {} (crate `{}`, model sha256:{})",
         out.display(),
         opts.crate_name,
         generated.model_sha256
     );
-    println!("{}", generated.report);
+    say!("{}", generated.report);
     Ok(ExitCode::SUCCESS)
 }
 

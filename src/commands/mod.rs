@@ -1,5 +1,14 @@
 //! One module per `gpo` subcommand.
 
+/// `println!` that returns the I/O error instead of panicking when stdout is
+/// closed (`gpo tasks | head`); `main` treats a broken pipe as a normal end.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout(), $($arg)*)?
+    }};
+}
+
 pub mod export;
 pub mod rollout;
 pub mod train;

@@ -224,7 +224,7 @@ pub fn run(args: &RolloutArgs) -> Result<ExitCode> {
     }
     let written = log.finish()?;
     let mean = returns.iter().sum::<f64>() / returns.len() as f64;
-    println!(
+    say!(
         "wrote {written} steps of {} episodes to {} (learner return {mean:.3} mean, actions {})",
         args.episodes,
         args.out.display(),

@@ -214,7 +214,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
             format!("{:.3} ± {:.3}", r.mean, r.std)
         })
     };
-    println!(
+    say!(
         "trained {} on {} for {} env steps: learner return {}, guider return {} ({episodes} sampled episodes)",
         trainer.cfg.algo.name(),
         trainer.cfg.task,
@@ -222,7 +222,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         show(Role::Learner),
         show(Role::Guider),
     );
-    println!(
+    say!(
         "wrote {}, {}, {}",
         ckpt_path.display(),
         metrics_path.display(),
@@ -290,31 +290,33 @@ pub fn eval(args: &EvalArgs) -> Result<ExitCode> {
             "episodes": args.episodes,
             "deterministic": args.deterministic,
         });
-        println!("{v}");
+        say!("{v}");
     } else {
-        println!(
+        say!(
             "learner: {:.4} ± {:.4} over {} episodes",
-            learner.mean, learner.std, args.episodes
+            learner.mean,
+            learner.std,
+            args.episodes
         );
         if let Some(g) = guider {
-            println!("guider:  {:.4} ± {:.4}", g.mean, g.std);
+            say!("guider:  {:.4} ± {:.4}", g.mean, g.std);
         }
     }
     Ok(ExitCode::SUCCESS)
 }
 
 /// `gpo tasks`.
-pub fn tasks() -> ExitCode {
+pub fn tasks() -> Result<ExitCode> {
     for (name, desc) in env::tasks() {
-        println!("{name:<34} {desc}");
+        say!("{name:<34} {desc}");
     }
-    ExitCode::SUCCESS
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `gpo algos`.
-pub fn algos() -> ExitCode {
+pub fn algos() -> Result<ExitCode> {
     for a in Algo::ALL {
-        println!("{:<14} {}", a.name(), a.description());
+        say!("{:<14} {}", a.name(), a.description());
     }
-    ExitCode::SUCCESS
+    Ok(ExitCode::SUCCESS)
 }

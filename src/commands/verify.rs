@@ -229,22 +229,25 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
             Some(Err(e)) => format!("({e})"),
             None => "—".into(),
         };
-        println!("{}: action {} in [{}, {}]", p.name, p.action, p.low, p.high);
-        println!(
+        say!("{}: action {} in [{}, {}]", p.name, p.action, p.low, p.high);
+        say!(
             "  ibp {}  crown {}  lp {}",
             fmt(Some(r.bounds.ibp.action)),
             fmt(r.bounds.crown.map(|c| c.action)),
             lp
         );
         if let Some(b) = &r.bab {
-            println!(
+            say!(
                 "  branch and bound: {} branches, {} proved, {} open, depth {}",
-                b.branches, b.certified, b.open, b.depth
+                b.branches,
+                b.certified,
+                b.open,
+                b.depth
             );
         }
         match &r.status {
-            Status::Certified { by } => println!("  CERTIFIED by {by} ({:.2} s)", r.seconds),
-            Status::Violated { counterexample: c } => println!(
+            Status::Certified { by } => say!("  CERTIFIED by {by} ({:.2} s)", r.seconds),
+            Status::Violated { counterexample: c } => say!(
                 "  VIOLATED: obs {:?}{} gives action {} ({:.2} s)",
                 c.obs,
                 if c.hidden.is_empty() {
@@ -255,7 +258,7 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
                 c.action,
                 r.seconds
             ),
-            Status::Unknown { reason } => println!("  UNKNOWN: {reason}"),
+            Status::Unknown { reason } => say!("  UNKNOWN: {reason}"),
         }
         results.push(r);
     }
@@ -277,7 +280,7 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
         .iter()
         .filter(|p| matches!(p.status, Status::Certified { .. }))
         .count();
-    println!("{ok} of {n} properties certified");
+    say!("{ok} of {n} properties certified");
     Ok(if cert.all_certified {
         ExitCode::SUCCESS
     } else {
@@ -287,7 +290,7 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
 
 /// Prints the report, writes the requested files, and picks the exit code.
 fn finish(report: &Report, json: Option<&PathBuf>, junit: Option<&PathBuf>) -> Result<ExitCode> {
-    println!("{report}");
+    say!("{report}");
     if let Some(p) = json {
         Report::write(p, &report.to_json())
             .with_context(|| format!("{}: writing the JSON report", p.display()))?;
