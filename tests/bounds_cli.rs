@@ -19,21 +19,7 @@ fn certifies_and_refutes_a_trained_policy() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let run = d.join("run");
-    let (code, _, err) = gpo(&[
-        "train",
-        "--task",
-        "cartpole-hard",
-        "--algo",
-        "gpo-clip",
-        "--steps",
-        "4096",
-        "--seed",
-        "3",
-        "--out",
-        p(&run),
-        "--quiet",
-    ]);
-    assert_eq!(code, 0, "{err}");
+    support::train_small_policy(&run);
     let ctl = d.join("ctl");
     let (code, _, err) = gpo(&[
         "export",

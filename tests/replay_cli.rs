@@ -78,22 +78,7 @@ fn perturb_one_ulp(model: &Path, log: &Path, out: &Path) -> String {
 fn rollout_export_replay_chain() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let run = d.join("run");
-    ok(&[
-        "train",
-        "--task",
-        "cartpole-hard",
-        "--algo",
-        "gpo-clip",
-        "--steps",
-        "4096",
-        "--seed",
-        "3",
-        "--out",
-        p(&run),
-        "--quiet",
-    ]);
-    let ckpt = run.join("checkpoint.json");
+    let ckpt = support::train_small_policy(&d.join("run"));
     let log = d.join("run.mcap");
     let out = ok(&[
         "rollout",

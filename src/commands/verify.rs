@@ -201,22 +201,15 @@ fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
 }
 
 fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
-    let start = std::time::Instant::now();
     let model = Model::load(&args.model)?;
     let mut spec = spec::load(&args.spec, &model)?;
     if let Some(m) = &args.methods {
-        let known = ["ibp", "crown", "lp", "lp-tighten", "bab", "attack"];
-        if let Some(bad) = m.iter().find(|x| !known.contains(&x.as_str())) {
-            bail!("--methods: {bad:?} is not a method ({})", known.join(", "));
-        }
-        let has = |x: &str| m.iter().any(|y| y == x);
-        let o = &mut spec.options;
-        o.crown = has("crown");
-        o.lp_tighten = has("lp-tighten");
-        o.lp = has("lp") || o.lp_tighten;
-        o.bab = has("bab");
-        o.attack = has("attack");
+        spec.options = spec
+            .options
+            .select(m)
+            .map_err(|r| anyhow::anyhow!("--methods: {r}"))?;
     }
+    let start = std::time::Instant::now();
     let mut results = Vec::new();
     for p in &spec.properties {
         let r = certify(&model, p, &spec.options)

@@ -238,3 +238,24 @@ pub fn python(script: &Path, args: &[&Path], packages: &str) -> Option<Vec<u8>> 
     eprintln!("skipped (pip install {packages} to run it): {why}");
     None
 }
+
+/// `gpo train` of a small GPO-clip cartpole-hard policy (4096 steps, seed 3,
+/// a few seconds) into `out`; returns its checkpoint path.
+pub fn train_small_policy(out: &Path) -> PathBuf {
+    let (code, _, err) = gpo(&[
+        "train",
+        "--task",
+        "cartpole-hard",
+        "--algo",
+        "gpo-clip",
+        "--steps",
+        "4096",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    out.join("checkpoint.json")
+}

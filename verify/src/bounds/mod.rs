@@ -30,11 +30,10 @@ use ibp::Bounds;
 use lp::{Lp, LpError, LpStats};
 use net::{Net, Op, Segment};
 
-/// Which methods run, and the budgets.
+/// Which methods run, and the budgets. Interval bound propagation always
+/// runs: it is nearly free and the other methods intersect with it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Options {
-    /// Interval bound propagation (always computed: the other methods intersect with it).
-    pub ibp: bool,
     /// Backward linear bounds.
     pub crown: bool,
     /// The clarabel LP on the final segment.
@@ -56,7 +55,6 @@ pub struct Options {
 impl Default for Options {
     fn default() -> Self {
         Options {
-            ibp: true,
             crown: true,
             lp: true,
             lp_tighten: false,
@@ -66,6 +64,26 @@ impl Default for Options {
             time_limit_s: 60.0,
             seed: 0,
         }
+    }
+}
+
+/// Method names for [`Options::select`].
+pub const METHODS: [&str; 6] = ["ibp", "crown", "lp", "lp-tighten", "bab", "attack"];
+
+impl Options {
+    /// These options with only the named methods on (IBP always runs: the
+    /// others intersect with it); `Err` names an unknown method.
+    pub fn select(mut self, methods: &[String]) -> Result<Options, String> {
+        if let Some(bad) = methods.iter().find(|m| !METHODS.contains(&m.as_str())) {
+            return Err(format!("{bad:?} is not a method ({})", METHODS.join(", ")));
+        }
+        let has = |x: &str| methods.iter().any(|m| m == x);
+        self.crown = has("crown");
+        self.lp_tighten = has("lp-tighten");
+        self.lp = has("lp") || self.lp_tighten;
+        self.bab = has("bab");
+        self.attack = has("attack");
+        Ok(self)
     }
 }
 

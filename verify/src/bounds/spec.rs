@@ -2,7 +2,7 @@
 //!
 //! ```toml
 //! [options]                      # optional; these are the defaults
-//! methods = ["ibp", "crown", "lp", "bab", "attack"]
+//! methods = ["ibp", "crown", "lp", "bab", "attack"]   # or "lp-tighten"
 //! lp_tighten = false             # LP-tighten every intermediate layer
 //! max_branches = 4000
 //! time_limit_s = 60.0
@@ -97,21 +97,10 @@ pub fn load(path: &Path, model: &Model) -> Result<Spec, SpecError> {
     let mut options = Options::default();
     if let Some(o) = raw.options {
         if let Some(m) = o.methods {
-            let known = ["ibp", "crown", "lp", "bab", "attack"];
-            if let Some(bad) = m.iter().find(|x| !known.contains(&x.as_str())) {
-                return Err(err(
-                    "options.methods",
-                    format!("{bad:?} is not a method ({})", known.join(", ")),
-                ));
-            }
-            let has = |x: &str| m.iter().any(|y| y == x);
-            options.crown = has("crown");
-            options.lp = has("lp");
-            options.bab = has("bab");
-            options.attack = has("attack");
+            options = options.select(&m).map_err(|r| err("options.methods", r))?;
         }
-        options.lp_tighten = o.lp_tighten.unwrap_or(false);
-        if options.lp_tighten {
+        if o.lp_tighten == Some(true) {
+            options.lp_tighten = true;
             options.lp = true;
         }
         options.max_branches = o.max_branches.unwrap_or(options.max_branches);
