@@ -177,9 +177,11 @@ pub fn run(args: &RolloutArgs) -> Result<ExitCode> {
             let (o, s) = sim.observe();
             let obs: Vec<f32> = o.column(0).iter().map(|x| *x as f32).collect();
             let frozen = interp.act(&obs)?;
-            let p = agent
-                .params_of(Role::Learner, &o, &s)
-                .context("the checkpoint has no learner")?;
+            // The trainer's network runs only when its output is used.
+            let p = (args.sample || args.policy == PolicyArg::Trainer)
+                .then(|| agent.params_of(Role::Learner, &o, &s))
+                .flatten();
+            let params = || p.as_ref().context("the checkpoint has no learner");
             let column = |x: Vec<f64>| DMatrix::from_column_slice(x.len(), 1, &x);
             let (deployed, deployed_env) = match args.policy {
                 PolicyArg::Frozen => {
@@ -190,12 +192,12 @@ pub fn run(args: &RolloutArgs) -> Result<ExitCode> {
                     (frozen.to_vec(), column(a))
                 }
                 PolicyArg::Trainer => {
-                    let a = agent.env_actions(&column(agent.dist.mode(&p, 0)), &spec.action);
+                    let a = agent.env_actions(&column(agent.dist.mode(params()?, 0)), &spec.action);
                     (a.iter().map(|v| *v as f32).collect(), a)
                 }
             };
             let (applied, env_action) = if args.sample {
-                let x = agent.dist.sample(&p, 0, &mut rng);
+                let x = agent.dist.sample(params()?, 0, &mut rng);
                 let a = agent.env_actions(&column(x), &spec.action);
                 (Some(a.iter().map(|v| *v as f32).collect::<Vec<f32>>()), a)
             } else {
