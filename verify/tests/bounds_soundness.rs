@@ -184,7 +184,12 @@ proptest! {
 
 #[test]
 fn wide_limits_are_certified_by_some_method() {
-    let m = model(3, 3, 8, 1, 2, true, false);
+    let mut m = model(3, 3, 8, 1, 2, true, false);
+    // A head that does not clip, so the limits are proved by the bounds, not by the head.
+    m.head = ActionHead::GaussianMean {
+        low: vec![-1e6],
+        high: vec![1e6],
+    };
     let p = Property {
         name: "wide".into(),
         action: 0,
