@@ -172,6 +172,8 @@ pub fn run(args: &RolloutArgs) -> Result<ExitCode> {
     let (mut steps, mut returns) = (0u64, Vec::with_capacity(args.episodes));
     for episode in 0..args.episodes as u64 {
         interp.reset();
+        // The trainer's recurrent state starts each episode at zero, as the frozen one does.
+        let mut mem = agent.memory(1);
         let mut ret = 0.0;
         for t in 0.. {
             let (o, s) = sim.observe();
@@ -179,7 +181,7 @@ pub fn run(args: &RolloutArgs) -> Result<ExitCode> {
             let frozen = interp.act(&obs)?;
             // The trainer's network runs only when its output is used.
             let p = (args.sample || args.policy == PolicyArg::Trainer)
-                .then(|| agent.params_of(Role::Learner, &o, &s))
+                .then(|| agent.params_of(Role::Learner, &o, &s, &mut mem))
                 .flatten();
             let params = || p.as_ref().context("the checkpoint has no learner");
             let column = |x: Vec<f64>| DMatrix::from_column_slice(x.len(), 1, &x);

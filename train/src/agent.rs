@@ -7,6 +7,11 @@
 //!
 //! Normalisers: a shared network's normaliser is fitted on guider and learner
 //! inputs together; separate networks have one each; the critic has its own.
+//!
+//! With `memory` configured the learner (and ADVISOR's auxiliary policy,
+//! and a critic on `o` alone) are recurrent; their states live in a
+//! [`Memory`] (`[H, B]` per network) that the caller carries between steps
+//! and resets at episode starts.
 
 use nalgebra::DMatrix;
 use rand::Rng;
@@ -16,7 +21,8 @@ use crate::algo::{GuiderLoss, RlWeight, Role};
 use crate::config::TrainConfig;
 use crate::dist::{DistKind, Scale};
 use crate::env::EnvSpec;
-use crate::nets::{Act, Mlp, Param};
+use crate::config::MemoryNet;
+use crate::nets::{Act, Mlp, Net, NetCache, Param, RecurrentNet, Seq};
 use crate::normalizer::RunningNorm;
 use gpo_export::checkpoint::{self, ActionSpace, HeadParams, InputLayout, PolicySection};
 
@@ -29,25 +35,33 @@ pub const LEARNER_INDICATOR: f64 = 0.0;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Actor {
     /// Maps the (normalised) input to the distribution parameters (or the mean).
-    pub net: Mlp,
+    pub net: Net,
     /// `[A, 1]` log-std of [`Scale::Exp`] Gaussians.
     pub log_std: Option<Param>,
 }
 
 /// Forward-pass state of an actor for its backward pass.
 #[derive(Debug)]
-pub struct ActorCache(crate::nets::mlp::MlpCache);
+pub struct ActorCache(NetCache);
 
 impl Actor {
-    /// Distribution parameters `[P, B]` for normalised inputs `x`.
-    pub fn forward(&self, x: &DMatrix<f64>) -> (DMatrix<f64>, ActorCache) {
-        let (y, cache) = self.net.forward(x);
+    /// Distribution parameters `[P, N]` for normalised inputs `x`; a
+    /// recurrent actor reads the columns as the sequences `seq`.
+    pub fn forward(&self, x: &DMatrix<f64>, seq: Option<&Seq>) -> (DMatrix<f64>, ActorCache) {
+        let (y, cache) = self.net.forward(x, seq);
         (self.with_log_std(y), ActorCache(cache))
     }
 
-    /// Parameters without a cache.
+    /// One acting step without a cache; `h` is a recurrent actor's state
+    /// (advanced in place; `None`: a zero state, as at an episode start).
+    pub fn step(&self, x: &DMatrix<f64>, h: Option<&mut DMatrix<f64>>) -> DMatrix<f64> {
+        self.with_log_std(self.net.step(x, h))
+    }
+
+    /// Feed-forward parameters without a cache (one step from a zero state
+    /// for a recurrent actor).
     pub fn predict(&self, x: &DMatrix<f64>) -> DMatrix<f64> {
-        self.with_log_std(self.net.predict(x))
+        self.step(x, None)
     }
 
     fn with_log_std(&self, y: DMatrix<f64>) -> DMatrix<f64> {
@@ -82,7 +96,7 @@ impl Actor {
 
     /// Parameters in a fixed order.
     pub fn params_mut(&mut self) -> Vec<&mut Param> {
-        let mut v: Vec<&mut Param> = self.net.params_mut().collect();
+        let mut v: Vec<&mut Param> = self.net.params_mut();
         v.extend(self.log_std.as_mut());
         v
     }
@@ -110,11 +124,51 @@ pub struct Agent {
     /// ADVISOR's auxiliary imitation policy (input as the learner's, separate weights).
     pub aux: Option<Actor>,
     /// Value function.
-    pub critic: Mlp,
+    pub critic: Net,
     /// Normaliser of the critic's input.
     pub critic_norm: RunningNorm,
     /// Whether the critic sees `[s, o]`.
     pub privileged_critic: bool,
+}
+
+/// The recurrent state of every recurrent network, `[H, B]` each (`None`
+/// for a feed-forward network).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Memory {
+    /// The learner's GRU state.
+    pub learner: Option<DMatrix<f64>>,
+    /// ADVISOR's auxiliary policy's.
+    pub aux: Option<DMatrix<f64>>,
+    /// A recurrent critic's.
+    pub critic: Option<DMatrix<f64>>,
+}
+
+impl Memory {
+    fn all_mut(&mut self) -> [&mut Option<DMatrix<f64>>; 3] {
+        [&mut self.learner, &mut self.aux, &mut self.critic]
+    }
+
+    /// Zeroes stream `j`'s states (its episode starts).
+    pub fn reset(&mut self, j: usize) {
+        for h in self.all_mut().into_iter().flatten() {
+            h.column_mut(j).fill(0.0);
+        }
+    }
+
+    /// The states of streams `cols`, in that order.
+    pub fn select(&self, cols: &[usize]) -> Memory {
+        let pick = |h: &Option<DMatrix<f64>>| h.as_ref().map(|h| h.select_columns(cols.iter()));
+        Memory {
+            learner: pick(&self.learner),
+            aux: pick(&self.aux),
+            critic: pick(&self.critic),
+        }
+    }
+
+    /// Whether any network is recurrent.
+    pub fn is_recurrent(&self) -> bool {
+        self.learner.is_some() || self.aux.is_some() || self.critic.is_some()
+    }
 }
 
 /// A role's inputs, raw (not yet normalised), `[·, B]`.
@@ -161,18 +215,29 @@ impl Agent {
         } else {
             dist.param_dim()
         };
-        let actor = |rng: &mut R, input: usize| Actor {
-            net: Mlp::new(rng, input, &cfg.hidden, net_out, act, 0.01),
+        // A network on the learner's input: recurrent when `memory` says so.
+        let net = |rng: &mut R, input: usize, out: usize, gain: f64, memory: Option<&MemoryNet>| {
+            match memory {
+                Some(m) => Net::Recurrent(RecurrentNet::new(
+                    rng, input, &m.encoder, m.gru, &m.head, out, act, gain,
+                )),
+                None => Net::Mlp(Mlp::new(rng, input, &cfg.hidden, out, act, gain)),
+            }
+        };
+        let actor = |rng: &mut R, input: usize, memory: Option<&MemoryNet>| Actor {
+            net: net(rng, input, net_out, 0.01, memory),
             log_std: exp_std.then(|| Param::new(DMatrix::zeros(dist.action_dim(), 1))),
         };
+        let memory = cfg.memory.as_ref();
         let has_guider = algo.guider != GuiderLoss::None;
-        let shared = cfg.shared && has_guider;
+        let shared = cfg.shared && has_guider && memory.is_none();
         let learner_in = if shared { s + o + 1 } else { o };
-        let learner = actor(rng, learner_in);
-        let guider = (has_guider && !shared).then(|| actor(rng, s + o));
-        let aux = (algo.learner_rl == RlWeight::Advisor).then(|| actor(rng, learner_in));
+        let learner = actor(rng, learner_in, memory);
+        let guider = (has_guider && !shared).then(|| actor(rng, s + o, None));
+        let aux = (algo.learner_rl == RlWeight::Advisor).then(|| actor(rng, learner_in, memory));
         let critic_in = if algo.privileged_critic { s + o } else { o };
-        let critic = Mlp::new(rng, critic_in, &cfg.hidden, 1, act, 1.0);
+        let critic_memory = memory.filter(|_| !algo.privileged_critic);
+        let critic = net(rng, critic_in, 1, 1.0, critic_memory);
         let norm = |d| RunningNorm::new(d, cfg.norm_eps, cfg.norm_clip, cfg.normalize_obs);
         Agent {
             dist,
@@ -234,32 +299,65 @@ impl Agent {
         self.shared || self.guider.is_some()
     }
 
-    /// Distribution parameters of `role` for raw observations and states.
+    /// Zero states for `b` streams of every recurrent network.
+    pub fn memory(&self, b: usize) -> Memory {
+        let zeros = |n: &Net| n.hidden().map(|h| DMatrix::zeros(h, b));
+        Memory {
+            learner: zeros(&self.learner.net),
+            aux: self.aux.as_ref().and_then(|a| zeros(&a.net)),
+            critic: zeros(&self.critic),
+        }
+    }
+
+    /// Whether the learner is recurrent.
+    pub fn is_recurrent(&self) -> bool {
+        self.learner.net.hidden().is_some()
+    }
+
+    /// Distribution parameters of `role` for one step of raw observations
+    /// and states. The learner's (and auxiliary policy's) recurrent state in
+    /// `mem` advances on every call, whichever role acts, since the learner
+    /// sees every observation.
     pub fn params_of(
         &self,
         role: Role,
         o: &DMatrix<f64>,
         s: &DMatrix<f64>,
+        mem: &mut Memory,
     ) -> Option<DMatrix<f64>> {
+        let recurrent = mem.learner.is_some();
+        let learner = (role == Role::Learner || recurrent).then(|| {
+            let x = self.learner_norm.apply(&self.learner_input(o));
+            if let (Some(aux), Some(h)) = (self.aux.as_ref(), mem.aux.as_mut()) {
+                aux.step(&x, Some(h));
+            }
+            self.learner.step(&x, mem.learner.as_mut())
+        });
         match role {
-            Role::Learner => Some(
-                self.learner
-                    .predict(&self.learner_norm.apply(&self.learner_input(o))),
-            ),
+            Role::Learner => learner,
             Role::Guider => {
                 let (actor, norm) = self.guider_parts()?;
-                Some(actor.predict(&norm.apply(&self.guider_input(o, s))))
+                Some(actor.step(&norm.apply(&self.guider_input(o, s)), None))
             }
         }
     }
 
-    /// `V` for raw observations and states (`[B]`).
-    pub fn value(&self, o: &DMatrix<f64>, s: &DMatrix<f64>) -> Vec<f64> {
+    /// `V` for one step of raw observations and states (`[B]`), advancing a
+    /// recurrent critic's state in `mem`.
+    pub fn value(&self, o: &DMatrix<f64>, s: &DMatrix<f64>, mem: &mut Memory) -> Vec<f64> {
         self.critic
-            .predict(&self.critic_norm.apply(&self.critic_input(o, s)))
+            .step(
+                &self.critic_norm.apply(&self.critic_input(o, s)),
+                mem.critic.as_mut(),
+            )
             .iter()
             .copied()
             .collect()
+    }
+
+    /// [`Agent::value`] without advancing `mem` (bootstrap values).
+    pub fn peek_value(&self, o: &DMatrix<f64>, s: &DMatrix<f64>, mem: &Memory) -> Vec<f64> {
+        self.value(o, s, &mut mem.clone())
     }
 
     /// Updates the normalisers with one iteration's raw data (after the update).

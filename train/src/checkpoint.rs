@@ -35,6 +35,9 @@ pub struct TrainState {
     pub iteration: u64,
     /// Each env's return so far in its current episode.
     pub running_returns: Vec<f64>,
+    /// Each env's recurrent states (recurrent networks only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub memory: Option<crate::agent::Memory>,
     /// Latest learner evaluation.
     pub learner_return: Option<f64>,
     /// Latest guider evaluation.

@@ -87,6 +87,45 @@ pub struct TrainConfig {
     /// reported returns stay unscaled).
     #[serde(default = "one")]
     pub reward_scale: f64,
+    /// A recurrent learner (encoder → GRU → head) instead of `hidden`; also
+    /// used by ADVISOR's auxiliary policy and by a critic that sees only `o`.
+    /// The guider and a privileged critic stay feed-forward on `[s, o]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub memory: Option<MemoryNet>,
+}
+
+/// Shape of a recurrent network (TOML: `memory = { encoder = [64], gru = 64, head = [64] }`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MemoryNet {
+    /// Encoder widths, each followed by the activation (at least one).
+    pub encoder: Vec<usize>,
+    /// GRU hidden size `H`.
+    pub gru: usize,
+    /// Head widths between the GRU and the output.
+    pub head: Vec<usize>,
+}
+
+impl MemoryNet {
+    /// The paper's POPGym network: a 128→256 LeakyReLU encoder, GRU 256,
+    /// 128-128 heads.
+    pub fn paper() -> Self {
+        MemoryNet {
+            encoder: vec![128, 256],
+            gru: 256,
+            head: vec![128, 128],
+        }
+    }
+
+    /// This machine's default: the same shape at a quarter of the width
+    /// (a GRU 256 costs 16× the multiply-adds of a GRU 64 per step).
+    pub fn small() -> Self {
+        MemoryNet {
+            encoder: vec![64],
+            gru: 64,
+            head: vec![64],
+        }
+    }
 }
 
 fn one() -> f64 {
@@ -106,11 +145,41 @@ impl TrainConfig {
     /// A2D collapse on some TigerDoor seeds).
     pub fn defaults(task: &str, algo: Algo) -> Self {
         let base = Self::didactic(task, algo);
-        if crate::env::accepts_noise(task) {
+        if crate::env::memory::is_memory_task(task) {
+            base.memory()
+        } else if crate::env::accepts_noise(task) {
             base.physics()
         } else {
             base
         }
+    }
+
+    /// The memory tasks' defaults: the paper's POPGym table (lr 5e-5, 64
+    /// envs × 1024 steps, 30 epochs, 8 minibatches, γ 0.99, λ 1, ε 0.2,
+    /// LeakyReLU, GRU 256) scaled to 2 cores: 32 envs × 64 steps (2048 per
+    /// iteration) in 4 minibatches of 8 whole sequences, 8 epochs, the
+    /// [`MemoryNet::small`] network, lr 5e-4 to fit 5·10⁵ steps instead of
+    /// 1.5·10⁷. Networks are separate (the learner is recurrent, the guider
+    /// feed-forward on its privileged input).
+    fn memory(mut self) -> Self {
+        self.total_steps = 500_000;
+        self.num_envs = 32;
+        self.unroll = 64;
+        self.epochs = 8;
+        self.minibatches = 4;
+        self.lr = 5e-4;
+        self.gamma = 0.99;
+        self.gae_lambda = 1.0;
+        self.clip_eps = 0.2;
+        self.ent_coef = 0.0;
+        self.vf_coef = 1.0;
+        self.max_grad_norm = 0.5;
+        self.activation = "leaky_relu".into();
+        self.shared = false;
+        self.memory = Some(MemoryNet::small());
+        self.eval_every = 10;
+        self.eval_episodes = 32;
+        self
     }
 
     /// The simulated tasks' defaults: the paper's Brax tables (lr 3e-4,
@@ -192,6 +261,7 @@ impl TrainConfig {
             eval_episodes: 200,
             noise: None,
             reward_scale: 1.0,
+            memory: None,
         }
     }
 
@@ -239,6 +309,27 @@ impl TrainConfig {
                 self.minibatches,
                 self.num_envs * self.unroll
             ));
+        }
+        if let Some(m) = &self.memory {
+            if m.encoder.is_empty() || m.encoder.contains(&0) || m.gru == 0 || m.head.contains(&0)
+            {
+                return Err(format!(
+                    "memory needs at least one encoder layer and non-zero widths, got encoder = {:?}, gru = {}, head = {:?}",
+                    m.encoder, m.gru, m.head
+                ));
+            }
+            if self.shared {
+                return Err(
+                    "shared = true is not available with a recurrent learner (memory): the guider is feed-forward; set shared = false"
+                        .into(),
+                );
+            }
+            if self.minibatches > self.num_envs {
+                return Err(format!(
+                    "minibatches = {} exceeds num_envs = {}: a recurrent learner's minibatches are whole sequences, one per environment",
+                    self.minibatches, self.num_envs
+                ));
+            }
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return Err(format!("lr must be positive, got {}", self.lr));

@@ -71,9 +71,11 @@ pub fn evaluate_with(
     let spec = env.spec().clone();
     let mut returns = vec![0.0; episodes];
     let mut active = vec![true; episodes];
+    // Each env runs one episode, so its recurrent state is never reset.
+    let mut mem = agent.memory(episodes);
     while active.iter().any(|a| *a) {
         let (o, s) = env.observe();
-        let p = agent.params_of(role, &o, &s)?;
+        let p = agent.params_of(role, &o, &s, &mut mem)?;
         let mut x = DMatrix::zeros(agent.dist.action_dim(), episodes);
         for b in 0..episodes {
             let a = if deterministic {

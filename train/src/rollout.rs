@@ -1,12 +1,14 @@
 //! Collecting `T` steps from `B` environments with the behaviour policy.
 //!
 //! Samples are flattened time-major: sample `n = t·B + b` is env `b` at
-//! step `t`. `[T, B]` matrices hold per-step scalars (row = time).
+//! step `t`. `[T, B]` matrices hold per-step scalars (row = time). Each env's
+//! `T` steps form one sequence for a recurrent learner: it starts from the
+//! state in `memory0` and is reset where `reset` is set.
 
 use nalgebra::DMatrix;
 use rand::Rng;
 
-use crate::agent::Agent;
+use crate::agent::{Agent, Memory};
 use crate::algo::Role;
 use crate::env::VecEnv;
 
@@ -37,10 +39,16 @@ pub struct Rollout {
     pub truncated: DMatrix<f64>,
     /// Undiscounted returns of the behaviour policy's episodes that ended during this rollout.
     pub episode_returns: Vec<f64>,
+    /// Recurrent states of every env when the rollout began.
+    pub memory0: Memory,
+    /// `[N]`: sample `n` is the first step of an episode that began inside
+    /// the rollout (recurrent states are zeroed before it).
+    pub reset: Vec<bool>,
 }
 
 /// Runs the behaviour policy for `steps` steps of every env. `running` holds
-/// each env's return so far (carried across iterations, checkpointed).
+/// each env's return so far and `mem` its recurrent states (both carried
+/// across iterations and checkpointed).
 pub fn collect<R: Rng + ?Sized>(
     agent: &Agent,
     env: &mut dyn VecEnv,
@@ -48,6 +56,7 @@ pub fn collect<R: Rng + ?Sized>(
     steps: usize,
     rng: &mut R,
     running: &mut [f64],
+    mem: &mut Memory,
 ) -> Rollout {
     let spec = env.spec().clone();
     let b = env.num_envs();
@@ -66,13 +75,15 @@ pub fn collect<R: Rng + ?Sized>(
         terminated: DMatrix::zeros(steps, b),
         truncated: DMatrix::zeros(steps, b),
         episode_returns: vec![],
+        memory0: mem.clone(),
+        reset: vec![false; n],
     };
     // Values of truncated final states, filled in per step.
     let mut final_values: Vec<(usize, usize, f64)> = vec![];
     for t in 0..steps {
         let (o, s) = env.observe();
         let p = agent
-            .params_of(behaviour, &o, &s)
+            .params_of(behaviour, &o, &s, mem)
             .unwrap_or_else(|| DMatrix::zeros(agent.dist.param_dim(), b));
         let mut x = DMatrix::zeros(ad, b);
         for j in 0..b {
@@ -80,7 +91,7 @@ pub fn collect<R: Rng + ?Sized>(
             x.column_mut(j).copy_from_slice(&a);
         }
         let logp = agent.dist.log_prob(&p, &x);
-        let v = agent.value(&o, &s);
+        let v = agent.value(&o, &s, mem);
         let step = env.step(&agent.env_actions(&x, &spec.action));
         let base = t * b;
         r.obs.columns_mut(base, b).copy_from(&o);
@@ -91,7 +102,9 @@ pub fn collect<R: Rng + ?Sized>(
         if !truncated.is_empty() {
             let fo = step.final_obs.select_columns(truncated.iter());
             let fs = step.final_state.select_columns(truncated.iter());
-            for (k, fv) in truncated.iter().zip(agent.value(&fo, &fs)) {
+            // The critic's state has seen `o_t`; the final observation follows it.
+            let fm = mem.select(&truncated);
+            for (k, fv) in truncated.iter().zip(agent.peek_value(&fo, &fs, &fm)) {
                 final_values.push((t, *k, fv));
             }
         }
@@ -104,11 +117,15 @@ pub fn collect<R: Rng + ?Sized>(
             if step.terminated[j] || step.truncated[j] {
                 r.episode_returns.push(running[j]);
                 running[j] = 0.0;
+                mem.reset(j);
+                if t + 1 < steps {
+                    r.reset[base + b + j] = true;
+                }
             }
         }
     }
     let (o, s) = env.observe();
-    let bootstrap = agent.value(&o, &s);
+    let bootstrap = agent.peek_value(&o, &s, mem);
     for t in 0..steps {
         for (j, boot) in bootstrap.iter().enumerate() {
             r.next_values[(t, j)] = if t + 1 < steps {

@@ -6,7 +6,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
 
-use crate::agent::Agent;
+use crate::agent::{Agent, Memory};
 use crate::algo::update::{update, UpdateStats};
 use crate::algo::Role;
 use crate::checkpoint::{Checkpoint, TrainState};
@@ -94,6 +94,7 @@ pub struct Trainer {
     /// Iterations completed.
     pub iteration: u64,
     running: Vec<f64>,
+    memory: Memory,
     learner_return: Option<f64>,
     guider_return: Option<f64>,
 }
@@ -126,6 +127,7 @@ impl Trainer {
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let agent = Agent::new(&spec, &cfg, &mut rng);
         Ok(Trainer {
+            memory: agent.memory(cfg.num_envs),
             adam: Adam::new(cfg.lr),
             running: vec![0.0; cfg.num_envs],
             cfg,
@@ -161,6 +163,17 @@ impl Trainer {
             });
         }
         let spec = env.spec().clone();
+        let memory = match ckpt.state.memory {
+            Some(m) => m,
+            None => ckpt.state.agent.memory(n),
+        };
+        let widths = [&memory.learner, &memory.aux, &memory.critic];
+        if widths.iter().any(|h| h.as_ref().is_some_and(|h| h.ncols() != n)) {
+            return Err(TrainError::Checkpoint {
+                path: path.to_owned(),
+                message: format!("state.memory does not hold {n} environments' states"),
+            });
+        }
         if spec.task_info() != ckpt.view.task {
             return Err(TrainError::Checkpoint {
                 path: path.to_owned(),
@@ -181,6 +194,7 @@ impl Trainer {
             alpha: ckpt.state.alpha,
             iteration: ckpt.state.iteration,
             running: ckpt.state.running_returns,
+            memory,
             learner_return: ckpt.state.learner_return,
             guider_return: ckpt.state.guider_return,
         })
@@ -207,6 +221,7 @@ impl Trainer {
             self.cfg.unroll,
             &mut self.rng,
             &mut self.running,
+            &mut self.memory,
         );
         rollout.rewards *= self.cfg.reward_scale;
         let t_rollout = start.elapsed().as_secs_f64();
@@ -299,6 +314,7 @@ impl Trainer {
                 alpha: self.alpha,
                 iteration: self.iteration,
                 running_returns: self.running.clone(),
+                memory: self.memory.is_recurrent().then(|| self.memory.clone()),
                 learner_return: self.learner_return,
                 guider_return: self.guider_return,
             },

@@ -10,6 +10,10 @@
 //!   per sample by `w` and `1 − w`;
 //! - critic: `vf_coef·½·mean (V − R)²`; entropy bonus on the behaviour policy.
 //!
+//! A recurrent learner's minibatches are whole sequences: `B / minibatches`
+//! envs with all `T` of their steps, run by backpropagation through time
+//! from the states the rollout began with ([`Seqs`]).
+//!
 //! Gradients flow only where the paper's stop-gradients allow: the BC term
 //! reaches the learner's parameters alone, the backtracking term the
 //! guider's alone (for a shared network both are the same weights, reached
@@ -24,9 +28,10 @@ use super::gae::{self, GaeInput};
 use super::gpo::{backtrack_mask, double_clip_surrogate, support_mask, AlphaRule, MaskOn};
 use super::ppo::{clipped_surrogate, is_clipped};
 use super::{GuiderLoss, RlWeight, Role, Spec};
-use crate::agent::Agent;
+use crate::agent::{Agent, Memory};
 use crate::config::TrainConfig;
 use crate::dist::{categorical, DistKind};
+use crate::nets::Seq;
 use crate::optim::Adam;
 use crate::rollout::Rollout;
 
@@ -97,6 +102,45 @@ impl Inputs {
     }
 }
 
+/// The sequence layout of a minibatch of whole env sequences, one [`Seq`]
+/// per recurrent network (`None` for feed-forward ones).
+#[derive(Debug, Default)]
+struct Seqs {
+    learner: Option<Seq>,
+    aux: Option<Seq>,
+    critic: Option<Seq>,
+}
+
+impl Seqs {
+    /// The minibatch of envs `envs` (all `T` steps each): its sample indices,
+    /// time-major, and each recurrent network's sequences.
+    fn of(r: &Rollout, envs: &[usize]) -> (Vec<usize>, Seqs) {
+        let idx: Vec<usize> = (0..r.steps)
+            .flat_map(|t| envs.iter().map(move |&b| t * r.envs + b))
+            .collect();
+        let reset: Vec<bool> = idx.iter().map(|&i| r.reset[i]).collect();
+        let Memory {
+            learner,
+            aux,
+            critic,
+        } = r.memory0.select(envs);
+        let seq = |h0: Option<DMatrix<f64>>| {
+            h0.map(|h0| Seq {
+                steps: r.steps,
+                width: envs.len(),
+                reset: reset.clone(),
+                h0,
+            })
+        };
+        let seqs = Seqs {
+            learner: seq(learner),
+            aux: seq(aux),
+            critic: seq(critic),
+        };
+        (idx, seqs)
+    }
+}
+
 /// Runs `cfg.epochs` passes over `r`; updates `alpha` after each epoch for
 /// the GPO-penalty family. Returns the stats of the last epoch.
 pub fn update<R: Rng + ?Sized>(
@@ -131,14 +175,23 @@ pub fn update<R: Rng + ?Sized>(
         start: cfg.alpha_start,
         cap: cfg.alpha_cap,
     };
-    let mut order: Vec<usize> = (0..n).collect();
+    // Feed-forward: shuffled samples. Recurrent: shuffled envs, each with its whole sequence.
+    let recurrent = r.memory0.is_recurrent();
+    let mut order: Vec<usize> = (0..if recurrent { r.envs } else { n }).collect();
+    let mb_envs = r.envs / cfg.minibatches;
     let mut stats = UpdateStats::default();
     for _ in 0..cfg.epochs {
         order.shuffle(rng);
         let mut epoch = UpdateStats::default();
         for k in 0..cfg.minibatches {
-            let idx = &order[k * mb..(k + 1) * mb];
-            let mut s = gradients(agent, cfg, &spec, r, &inputs, &adv, &ret, idx, *alpha);
+            let (idx, seqs) = if recurrent {
+                Seqs::of(r, &order[k * mb_envs..(k + 1) * mb_envs])
+            } else {
+                (order[k * mb..(k + 1) * mb].to_vec(), Seqs::default())
+            };
+            let mut s = gradients(
+                agent, cfg, &spec, r, &inputs, &adv, &ret, &idx, &seqs, *alpha,
+            );
             let mut params = agent.params_mut();
             s.grad_norm = Adam::clip_grad_norm(&mut params, cfg.max_grad_norm);
             adam.step(&mut params);
@@ -177,6 +230,7 @@ fn gradients(
     adv_all: &[f64],
     ret_all: &[f64],
     idx: &[usize],
+    seqs: &Seqs,
     alpha: f64,
 ) -> UpdateStats {
     let m = idx.len();
@@ -198,7 +252,7 @@ fn gradients(
     let gx = inputs.guider.as_ref().map(|g| g.select_columns(idx.iter()));
     let (p_pi, guider, pass) = match gx {
         Some(gx) if agent.shared => {
-            let (p, cache) = agent.learner.forward(&side_by_side(&lx, &gx));
+            let (p, cache) = agent.learner.forward(&side_by_side(&lx, &gx), None);
             (
                 p.columns(0, m).into_owned(),
                 Some(p.columns(m, m).into_owned()),
@@ -206,10 +260,10 @@ fn gradients(
             )
         }
         gx => {
-            let (p_pi, cache_pi) = agent.learner.forward(&lx);
+            let (p_pi, cache_pi) = agent.learner.forward(&lx, seqs.learner.as_ref());
             match gx
                 .zip(agent.guider_parts())
-                .map(|(gx, (actor, _))| actor.forward(&gx))
+                .map(|(gx, (actor, _))| actor.forward(&gx, None))
             {
                 Some((p_mu, cache_mu)) => {
                     (p_pi, Some(p_mu), Pass::Separate(cache_pi, Some(cache_mu)))
@@ -224,7 +278,7 @@ fn gradients(
     // ADVISOR's auxiliary imitation policy and weights w = exp(−α·KL(μ̂ ‖ π_aux)).
     let mut w_bc = vec![1.0; m];
     if let (Some(aux), Some(p_mu)) = (agent.aux.as_mut(), guider.as_ref()) {
-        let (p_aux, cache_aux) = aux.forward(&lx);
+        let (p_aux, cache_aux) = aux.forward(&lx, seqs.aux.as_ref());
         let kl_aux = dist.kl(p_mu, &p_aux);
         let (_, g_aux) = dist.kl_grad(p_mu, &p_aux, &vec![inv_m; m]);
         aux.backward(&cache_aux, &g_aux);
@@ -346,7 +400,7 @@ fn gradients(
     let (learner, guider_net, shared) = (&mut agent.learner, &mut agent.guider, agent.shared);
     let (value_loss, ()) = rayon::join(
         || {
-            let (v, cache_v) = critic.forward(&cx);
+            let (v, cache_v) = critic.forward(&cx, seqs.critic.as_ref());
             let dv = DMatrix::from_fn(1, m, |_, b| cfg.vf_coef * (v[b] - ret[b]) * inv_m);
             critic.backward(&cache_v, &dv);
             (0..m).map(|b| 0.5 * (v[b] - ret[b]).powi(2)).sum::<f64>() * inv_m
@@ -432,6 +486,7 @@ mod tests {
             p.value = p.value.map(|v| v + rng.gen_range(-0.5..0.5));
         }
         let mut running = vec![0.0; cfg.num_envs];
+        let mut mem = agent.memory(cfg.num_envs);
         let r = collect(
             &agent,
             env.as_mut(),
@@ -439,6 +494,7 @@ mod tests {
             cfg.unroll,
             &mut rng,
             &mut running,
+            &mut mem,
         );
         (agent, cfg, r)
     }
@@ -470,7 +526,18 @@ mod tests {
         let zeros = vec![0.0; n];
         let idx: Vec<usize> = (0..n).collect();
         let inputs = Inputs::new(agent, r);
-        gradients(agent, cfg, &spec, r, &inputs, &zeros, &zeros, &idx, alpha);
+        gradients(
+            agent,
+            cfg,
+            &spec,
+            r,
+            &inputs,
+            &zeros,
+            &zeros,
+            &idx,
+            &Seqs::default(),
+            alpha,
+        );
         inputs
     }
 
@@ -497,7 +564,7 @@ mod tests {
         let (mut agent, cfg, r) = setup(Algo::PpoBc);
         let inputs = grads(&mut agent, &cfg, &r, GuiderLoss::None, true, 0.0);
         let n = r.steps * r.envs;
-        let analytic = agent.learner.net.weights[0].grad[(0, 0)];
+        let analytic = agent.learner.net.params()[0].grad[(0, 0)];
         let loss = |a: &Agent| {
             let p_mu = a
                 .guider
@@ -509,8 +576,8 @@ mod tests {
         };
         let h = 1e-6;
         let (mut plus, mut minus) = (agent.clone(), agent.clone());
-        plus.learner.net.weights[0].value[(0, 0)] += h;
-        minus.learner.net.weights[0].value[(0, 0)] -= h;
+        plus.learner.net.params_mut()[0].value[(0, 0)] += h;
+        minus.learner.net.params_mut()[0].value[(0, 0)] -= h;
         let fd = (loss(&plus) - loss(&minus)) / (2.0 * h);
         assert!(
             (fd - analytic).abs() < 1e-6 * (1.0 + fd.abs()),

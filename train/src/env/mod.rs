@@ -7,10 +7,15 @@
 //! Environments reset themselves when an episode ends and report the final
 //! observation, so a truncated episode can still be bootstrapped.
 
+pub mod memory;
 pub mod physics;
 pub mod tigerdoor;
 
+use base64::engine::general_purpose::STANDARD as BASE64;
+use base64::Engine as _;
 use nalgebra::DMatrix;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
 use serde_json::Value;
 
 use gpo_export::checkpoint::{ActionSpace, TaskInfo};
@@ -77,6 +82,54 @@ pub trait VecEnv: Send {
     fn load_state(&mut self, state: &Value) -> Result<(), serde_json::Error>;
 }
 
+/// How batched environments encode their per-env state in a checkpoint.
+const STATE_ENCODING: &str = "postcard+base64";
+
+/// Per-env states as postcard bytes in base64: rapier worlds hold u128
+/// fields that JSON numbers cannot carry, and are large as JSON.
+pub(crate) fn encode_slots<T: Serialize>(slots: &[T]) -> Value {
+    match postcard::to_stdvec(slots) {
+        Ok(bytes) => serde_json::json!({
+            "encoding": STATE_ENCODING,
+            "envs": slots.len(),
+            "data": BASE64.encode(bytes),
+        }),
+        // Not reachable for these types; a checkpoint that says why
+        // beats a silent null.
+        Err(e) => serde_json::json!({ "error": e.to_string() }),
+    }
+}
+
+/// Reads [`encode_slots`]'s output, which must hold `envs` states.
+pub(crate) fn decode_slots<T: DeserializeOwned>(
+    state: &Value,
+    envs: usize,
+) -> Result<Vec<T>, serde_json::Error> {
+    use serde::de::Error as _;
+    let encoding = state.get("encoding").and_then(Value::as_str);
+    if encoding != Some(STATE_ENCODING) {
+        return Err(serde_json::Error::custom(format!(
+            "env state: encoding is {encoding:?}, expected {STATE_ENCODING:?}"
+        )));
+    }
+    let data = state
+        .get("data")
+        .and_then(Value::as_str)
+        .ok_or_else(|| serde_json::Error::custom("env state: no data string"))?;
+    let bytes = BASE64
+        .decode(data)
+        .map_err(|e| serde_json::Error::custom(format!("env state: data: {e}")))?;
+    let slots: Vec<T> = postcard::from_bytes(&bytes)
+        .map_err(|e| serde_json::Error::custom(format!("env state: data: {e}")))?;
+    if slots.len() != envs {
+        return Err(serde_json::Error::invalid_length(
+            slots.len(),
+            &format!("{envs} environments").as_str(),
+        ));
+    }
+    Ok(slots)
+}
+
 /// The didactic tasks, with a one-line description each.
 const DIDACTIC: [(&str, &str); 2] = [
     (
@@ -89,13 +142,15 @@ const DIDACTIC: [(&str, &str); 2] = [
     ),
 ];
 
-/// Every task name with a one-line description: the didactic tasks, then
-/// each simulated task in its five variants.
+/// Every task name with a one-line description: the didactic tasks, the
+/// memory tasks in their three levels, then each simulated task in its five
+/// variants.
 pub fn tasks() -> Vec<(String, String)> {
     let mut out: Vec<(String, String)> = DIDACTIC
         .iter()
         .map(|(n, d)| ((*n).to_owned(), (*d).to_owned()))
         .collect();
+    out.extend(memory::tasks());
     for info in physics::infos() {
         for level in physics::Level::ALL {
             let what = match level {
@@ -125,9 +180,10 @@ impl<'a> TaskRef<'a> {
     }
 }
 
-/// Whether `task` takes an observation-noise override (the simulated tasks do).
+/// Whether `task` takes an observation-noise override (the rapier tasks do;
+/// the memory tasks fix theirs by level).
 pub fn accepts_noise(task: &str) -> bool {
-    !DIDACTIC.iter().any(|(n, _)| *n == task)
+    !DIDACTIC.iter().any(|(n, _)| *n == task) && !memory::is_memory_task(task)
 }
 
 /// Builds `num_envs` environments of `task`, seeded from `seed`; `noise`
@@ -144,6 +200,7 @@ pub fn make(task: &str, num_envs: usize, seed: u64, noise: Option<f64>) -> Optio
             num_envs,
             seed,
         ))),
+        _ if memory::is_memory_task(task) => memory::make(task, num_envs, seed),
         _ => physics::make(task, num_envs, seed, noise),
     }
 }

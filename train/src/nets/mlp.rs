@@ -34,6 +34,9 @@ pub struct Mlp {
     pub biases: Vec<Param>,
     /// Activation after every layer but the last.
     pub act: Act,
+    /// Also apply the activation after the last layer (an encoder feeding a GRU).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub act_out: bool,
 }
 
 /// What the backward pass needs from the forward pass: each layer's input
@@ -140,7 +143,13 @@ impl Mlp {
             weights,
             biases,
             act,
+            act_out: false,
         }
+    }
+
+    /// Whether layer `l` of `n` is followed by the activation.
+    fn activated(&self, l: usize, n: usize) -> bool {
+        l + 1 < n || self.act_out
     }
 
     /// Output width.
@@ -159,7 +168,7 @@ impl Mlp {
         for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
             let cols = cur.ncols();
             let mut z = DMatrix::zeros(w.value.nrows(), cols);
-            if l + 1 < n {
+            if self.activated(l, n) {
                 let mut d = DMatrix::zeros(w.value.nrows(), cols);
                 let act = self.act;
                 let rows = z.nrows();
@@ -197,7 +206,7 @@ impl Mlp {
             let mut z = DMatrix::zeros(w.value.nrows(), cur.ncols());
             in_halves(&mut z, |at, block| {
                 affine(block, &w.value, &b.value, &cur, at);
-                if l + 1 < n {
+                if self.activated(l, n) {
                     block.apply(|v| *v = act.f(*v));
                 }
             });
@@ -212,7 +221,7 @@ impl Mlp {
         let n = self.weights.len();
         let mut d = dy.clone();
         for l in (0..n).rev() {
-            if l + 1 < n {
+            if self.activated(l, n) {
                 d.component_mul_assign(&cache.dact[l]);
             }
             let input = &cache.inputs[l];
@@ -267,7 +276,7 @@ impl Mlp {
                     .collect(),
                 bias: b.value.iter().map(|v| *v as f32).collect(),
             });
-            if l + 1 < n {
+            if self.activated(l, n) {
                 layers.extend(self.act.to_layer());
             }
         }

@@ -5,9 +5,15 @@
 //! export rounds weights to f32 once (see [`mlp::Mlp::to_network`]).
 
 pub mod act;
+pub mod gru;
 pub mod mlp;
+pub mod net;
 pub mod param;
+pub mod recurrent;
 
 pub use act::Act;
+pub use gru::{Gru, Seq};
 pub use mlp::Mlp;
+pub use net::{Net, NetCache};
 pub use param::Param;
+pub use recurrent::RecurrentNet;

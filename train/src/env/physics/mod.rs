@@ -23,8 +23,6 @@ pub mod reacher;
 pub mod swimmer;
 pub mod walker;
 
-use base64::engine::general_purpose::STANDARD as BASE64;
-use base64::Engine as _;
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -334,50 +332,15 @@ impl<S: Sim> VecEnv for PhysicsEnv<S> {
     }
 
     fn save_state(&self) -> Value {
-        // Rapier worlds hold u128 fields that JSON numbers cannot carry, and
-        // are large as JSON: they travel as postcard bytes in base64.
-        match postcard::to_stdvec(&self.slots) {
-            Ok(bytes) => serde_json::json!({
-                "encoding": STATE_ENCODING,
-                "envs": self.slots.len(),
-                "data": BASE64.encode(bytes),
-            }),
-            // Not reachable for these types; a checkpoint that says why
-            // beats a silent null.
-            Err(e) => serde_json::json!({ "error": e.to_string() }),
-        }
+        super::encode_slots(&self.slots)
     }
 
     fn load_state(&mut self, state: &Value) -> Result<(), serde_json::Error> {
-        use serde::de::Error as _;
-        let encoding = state.get("encoding").and_then(Value::as_str);
-        if encoding != Some(STATE_ENCODING) {
-            return Err(serde_json::Error::custom(format!(
-                "env state: encoding is {encoding:?}, expected {STATE_ENCODING:?}"
-            )));
-        }
-        let data = state
-            .get("data")
-            .and_then(Value::as_str)
-            .ok_or_else(|| serde_json::Error::custom("env state: no data string"))?;
-        let bytes = BASE64
-            .decode(data)
-            .map_err(|e| serde_json::Error::custom(format!("env state: data: {e}")))?;
-        let slots: Vec<Slot<S>> = postcard::from_bytes(&bytes)
-            .map_err(|e| serde_json::Error::custom(format!("env state: data: {e}")))?;
-        if slots.len() != self.slots.len() {
-            return Err(serde_json::Error::invalid_length(
-                slots.len(),
-                &format!("{} environments", self.slots.len()).as_str(),
-            ));
-        }
-        self.slots = slots;
+        self.slots = super::decode_slots(state, self.slots.len())?;
         Ok(())
     }
 }
 
-/// How [`PhysicsEnv`] encodes its state in a checkpoint.
-const STATE_ENCODING: &str = "postcard+base64";
 
 /// Infos of every simulated task, in listing order.
 pub fn infos() -> [&'static SimInfo; 6] {

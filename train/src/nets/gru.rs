@@ -1,0 +1,374 @@
+//! GRU cell in PyTorch's convention, run over whole sequences with backpropagation through time.
+//!
+//! Gate order r, z, n (DESIGN.md, ONNX `linear_before_reset = 1`):
+//! `r = σ(W_ir x + b_ir + W_hr h + b_hr)`, `z = σ(W_iz x + b_iz + W_hz h + b_hz)`,
+//! `n = tanh(W_in x + b_in + r ⊙ (W_hn h + b_hn))`, `h' = (1 − z) ⊙ n + z ⊙ h`.
+//!
+//! Sequences are batches of `B` streams over `T` steps, flattened time-major
+//! like a rollout: column `t·B + b` is stream `b` at step `t`. A stream's
+//! state is zeroed before a step whose `reset` flag is set (an episode
+//! start), which also cuts the gradient there; the state entering step 0 is
+//! `h0`, taken as a constant (the state the behaviour policy had when the
+//! rollout began).
+
+use nalgebra::DMatrix;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::mlp::orthogonal;
+use super::param::Param;
+use crate::dist::sigmoid;
+use gpo_export::network::Layer;
+
+/// How a batch of columns forms sequences.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Seq {
+    /// Steps `T`.
+    pub steps: usize,
+    /// Streams `B`.
+    pub width: usize,
+    /// `[T·B]`: zero the state before this column's step.
+    pub reset: Vec<bool>,
+    /// `[H, B]`: the state entering step 0.
+    pub h0: DMatrix<f64>,
+}
+
+/// The trainable cell.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Gru {
+    /// `[3H, I]`, row blocks r, z, n.
+    pub w_ih: Param,
+    /// `[3H, H]`.
+    pub w_hh: Param,
+    /// `[3H, 1]`.
+    pub b_ih: Param,
+    /// `[3H, 1]`.
+    pub b_hh: Param,
+}
+
+/// What the backward pass needs, each `[·, T·B]`.
+#[derive(Debug, Clone)]
+pub struct GruCache {
+    x: DMatrix<f64>,
+    /// The state entering each step, after its reset.
+    h_prev: DMatrix<f64>,
+    r: DMatrix<f64>,
+    z: DMatrix<f64>,
+    n: DMatrix<f64>,
+    /// `W_hn h + b_hn`.
+    gh_n: DMatrix<f64>,
+    steps: usize,
+    width: usize,
+    reset: Vec<bool>,
+}
+
+/// Gate activations of one step from `gi = W_ih x + b_ih` and `gh = W_hh h + b_hh`
+/// (both `[3H, B]`): `(r, z, n, h')`.
+fn gates(
+    gi: &DMatrix<f64>,
+    gh: &DMatrix<f64>,
+    h: &DMatrix<f64>,
+) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    let hd = h.nrows();
+    let b = h.ncols();
+    let r = DMatrix::from_fn(hd, b, |i, j| sigmoid(gi[(i, j)] + gh[(i, j)]));
+    let z = DMatrix::from_fn(hd, b, |i, j| sigmoid(gi[(hd + i, j)] + gh[(hd + i, j)]));
+    let n = DMatrix::from_fn(hd, b, |i, j| {
+        (gi[(2 * hd + i, j)] + r[(i, j)] * gh[(2 * hd + i, j)]).tanh()
+    });
+    let hn = DMatrix::from_fn(hd, b, |i, j| {
+        (1.0 - z[(i, j)]) * n[(i, j)] + z[(i, j)] * h[(i, j)]
+    });
+    (r, z, n, hn)
+}
+
+fn affine(w: &DMatrix<f64>, b: &DMatrix<f64>, x: &DMatrix<f64>) -> DMatrix<f64> {
+    let mut y = w * x;
+    for mut col in y.column_iter_mut() {
+        col += b.column(0);
+    }
+    y
+}
+
+impl Gru {
+    /// Orthogonal input and recurrent weights per gate block (as recurrent
+    /// PPO implementations initialise), zero biases.
+    pub fn new<R: Rng + ?Sized>(rng: &mut R, input: usize, hidden: usize) -> Self {
+        let mut w_ih = DMatrix::zeros(3 * hidden, input);
+        let mut w_hh = DMatrix::zeros(3 * hidden, hidden);
+        for g in 0..3 {
+            w_ih.rows_mut(g * hidden, hidden)
+                .copy_from(&orthogonal(rng, hidden, input, 1.0));
+            w_hh.rows_mut(g * hidden, hidden)
+                .copy_from(&orthogonal(rng, hidden, hidden, 1.0));
+        }
+        Gru {
+            w_ih: Param::new(w_ih),
+            w_hh: Param::new(w_hh),
+            b_ih: Param::new(DMatrix::zeros(3 * hidden, 1)),
+            b_hh: Param::new(DMatrix::zeros(3 * hidden, 1)),
+        }
+    }
+
+    /// Hidden size `H`.
+    pub fn hidden(&self) -> usize {
+        self.w_hh.value.ncols()
+    }
+
+    /// Input width `I`.
+    pub fn input_dim(&self) -> usize {
+        self.w_ih.value.ncols()
+    }
+
+    /// One step for `B` streams: `x` is `[I, B]`, `h` `[H, B]` is replaced by `h'`.
+    pub fn step(&self, x: &DMatrix<f64>, h: &mut DMatrix<f64>) {
+        let gi = affine(&self.w_ih.value, &self.b_ih.value, x);
+        let gh = affine(&self.w_hh.value, &self.b_hh.value, h);
+        *h = gates(&gi, &gh, h).3;
+    }
+
+    /// The states after every step, `[H, T·B]`, for inputs `x` (`[I, T·B]`).
+    pub fn forward(&self, x: &DMatrix<f64>, seq: &Seq) -> (DMatrix<f64>, GruCache) {
+        let (t_n, b) = (seq.steps, seq.width);
+        let hd = self.hidden();
+        let total = t_n * b;
+        // The input projections of all steps in one product.
+        let gi_all = affine(&self.w_ih.value, &self.b_ih.value, x);
+        let mut c = GruCache {
+            x: x.clone(),
+            h_prev: DMatrix::zeros(hd, total),
+            r: DMatrix::zeros(hd, total),
+            z: DMatrix::zeros(hd, total),
+            n: DMatrix::zeros(hd, total),
+            gh_n: DMatrix::zeros(hd, total),
+            steps: t_n,
+            width: b,
+            reset: seq.reset.clone(),
+        };
+        let mut hs = DMatrix::zeros(hd, total);
+        let mut h = seq.h0.clone();
+        for t in 0..t_n {
+            let at = t * b;
+            for j in 0..b {
+                if seq.reset[at + j] {
+                    h.column_mut(j).fill(0.0);
+                }
+            }
+            let gi = gi_all.columns(at, b).into_owned();
+            let gh = affine(&self.w_hh.value, &self.b_hh.value, &h);
+            let (r, z, n, hn) = gates(&gi, &gh, &h);
+            c.h_prev.columns_mut(at, b).copy_from(&h);
+            c.r.columns_mut(at, b).copy_from(&r);
+            c.z.columns_mut(at, b).copy_from(&z);
+            c.n.columns_mut(at, b).copy_from(&n);
+            c.gh_n
+                .columns_mut(at, b)
+                .copy_from(&gh.rows(2 * hd, hd));
+            hs.columns_mut(at, b).copy_from(&hn);
+            h = hn;
+        }
+        (hs, c)
+    }
+
+    /// Backpropagation through time: accumulates the parameter gradients for
+    /// `dhs = ∂L/∂h_t` (`[H, T·B]`) and returns `∂L/∂x` (`[I, T·B]`). No
+    /// gradient flows into `h0` or across a reset.
+    pub fn backward(&mut self, c: &GruCache, dhs: &DMatrix<f64>) -> DMatrix<f64> {
+        let (t_n, b) = (c.steps, c.width);
+        let hd = self.hidden();
+        let mut dgi_all = DMatrix::zeros(3 * hd, t_n * b);
+        let mut carry = DMatrix::zeros(hd, b);
+        let whh_t = self.w_hh.value.transpose();
+        for t in (0..t_n).rev() {
+            let at = t * b;
+            let dh = dhs.columns(at, b) + &carry;
+            let (r, z, n) = (
+                c.r.columns(at, b),
+                c.z.columns(at, b),
+                c.n.columns(at, b),
+            );
+            let (hp, ghn) = (c.h_prev.columns(at, b), c.gh_n.columns(at, b));
+            let mut dgi = DMatrix::zeros(3 * hd, b);
+            let mut dgh = DMatrix::zeros(3 * hd, b);
+            let mut dh_prev = DMatrix::zeros(hd, b);
+            for j in 0..b {
+                for i in 0..hd {
+                    let g = dh[(i, j)];
+                    let (rv, zv, nv) = (r[(i, j)], z[(i, j)], n[(i, j)]);
+                    let dn = g * (1.0 - zv);
+                    let dz = g * (hp[(i, j)] - nv);
+                    dh_prev[(i, j)] = g * zv;
+                    let da_n = dn * (1.0 - nv * nv);
+                    let da_r = da_n * ghn[(i, j)] * rv * (1.0 - rv);
+                    let da_z = dz * zv * (1.0 - zv);
+                    dgi[(i, j)] = da_r;
+                    dgi[(hd + i, j)] = da_z;
+                    dgi[(2 * hd + i, j)] = da_n;
+                    dgh[(i, j)] = da_r;
+                    dgh[(hd + i, j)] = da_z;
+                    dgh[(2 * hd + i, j)] = da_n * rv;
+                }
+            }
+            self.w_hh.grad += &dgh * hp.transpose();
+            self.b_hh.grad += dgh.column_sum();
+            dh_prev += &whh_t * &dgh;
+            for j in 0..b {
+                if c.reset[at + j] {
+                    dh_prev.column_mut(j).fill(0.0);
+                }
+            }
+            dgi_all.columns_mut(at, b).copy_from(&dgi);
+            carry = dh_prev;
+        }
+        self.w_ih.grad += &dgi_all * c.x.transpose();
+        self.b_ih.grad += dgi_all.column_sum();
+        self.w_ih.value.transpose() * dgi_all
+    }
+
+    /// Parameters in a fixed order: `W_ih, W_hh, b_ih, b_hh`.
+    pub fn params_mut(&mut self) -> [&mut Param; 4] {
+        [&mut self.w_ih, &mut self.w_hh, &mut self.b_ih, &mut self.b_hh]
+    }
+
+    /// Read-only, same order.
+    pub fn params(&self) -> [&Param; 4] {
+        [&self.w_ih, &self.w_hh, &self.b_ih, &self.b_hh]
+    }
+
+    /// The export layer, rounded to f32 once.
+    pub fn to_layer(&self) -> Layer {
+        let rows = |m: &DMatrix<f64>| -> Vec<Vec<f32>> {
+            (0..m.nrows())
+                .map(|r| (0..m.ncols()).map(|c| m[(r, c)] as f32).collect())
+                .collect()
+        };
+        Layer::Gru {
+            weight_ih: rows(&self.w_ih.value),
+            weight_hh: rows(&self.w_hh.value),
+            bias_ih: self.b_ih.value.iter().map(|v| *v as f32).collect(),
+            bias_hh: self.b_hh.value.iter().map(|v| *v as f32).collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn setup() -> (Gru, DMatrix<f64>, Seq, DMatrix<f64>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut g = Gru::new(&mut rng, 3, 4);
+        for p in g.params_mut() {
+            p.value = p.value.map(|v| v + rng.gen_range(-0.4..0.4));
+        }
+        let (t, b) = (5, 3);
+        let x = DMatrix::from_fn(3, t * b, |_, _| rng.gen_range(-1.5..1.5));
+        // Stream 1 restarts at step 2, stream 2 at step 4.
+        let mut reset = vec![false; t * b];
+        reset[2 * b + 1] = true;
+        reset[4 * b + 2] = true;
+        let h0 = DMatrix::from_fn(4, b, |_, _| rng.gen_range(-0.9..0.9));
+        let w = DMatrix::from_fn(4, t * b, |_, _| rng.gen_range(-1.0..1.0));
+        (
+            g,
+            x,
+            Seq {
+                steps: t,
+                width: b,
+                reset,
+                h0,
+            },
+            w,
+        )
+    }
+
+    fn loss(g: &Gru, x: &DMatrix<f64>, seq: &Seq, w: &DMatrix<f64>) -> f64 {
+        // L = Σ w ⊙ h²/2 + Σ w ⊙ h: weights every state of every step.
+        let (hs, _) = g.forward(x, seq);
+        hs.iter()
+            .zip(w.iter())
+            .map(|(h, w)| w * (0.5 * h * h + h))
+            .sum()
+    }
+
+    #[test]
+    fn bptt_matches_finite_differences() {
+        let (mut g, x, seq, w) = setup();
+        let (hs, cache) = g.forward(&x, &seq);
+        let dhs = hs.zip_map(&w, |h, w| w * (h + 1.0));
+        for p in g.params_mut() {
+            p.zero_grad();
+        }
+        let dx = g.backward(&cache, &dhs);
+        let eps = 1e-6;
+        for pi in 0..4 {
+            let len = g.params()[pi].len();
+            for e in 0..len {
+                let (mut plus, mut minus) = (g.clone(), g.clone());
+                plus.params_mut()[pi].value[e] += eps;
+                minus.params_mut()[pi].value[e] -= eps;
+                let fd = (loss(&plus, &x, &seq, &w) - loss(&minus, &x, &seq, &w)) / (2.0 * eps);
+                let an = g.params()[pi].grad[e];
+                assert!(
+                    (fd - an).abs() < 1e-6 * (1.0 + fd.abs()),
+                    "param {pi}[{e}]: {fd} vs {an}"
+                );
+            }
+        }
+        for e in 0..x.len() {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[e] += eps;
+            xm[e] -= eps;
+            let fd = (loss(&g, &xp, &seq, &w) - loss(&g, &xm, &seq, &w)) / (2.0 * eps);
+            assert!((fd - dx[e]).abs() < 1e-6 * (1.0 + fd.abs()), "input {e}");
+        }
+    }
+
+    #[test]
+    fn a_reset_cuts_the_past_and_sequences_equal_single_steps() {
+        let (g, x, seq, _) = setup();
+        let (hs, _) = g.forward(&x, &seq);
+        let mut h = seq.h0.clone();
+        for t in 0..seq.steps {
+            for j in 0..seq.width {
+                if seq.reset[t * seq.width + j] {
+                    h.column_mut(j).fill(0.0);
+                }
+            }
+            g.step(&x.columns(t * seq.width, seq.width).into_owned(), &mut h);
+            assert!((hs.columns(t * seq.width, seq.width) - &h).abs().max() < 1e-15);
+        }
+        // Stream 1's states from step 2 on do not depend on its earlier inputs.
+        let mut x2 = x.clone();
+        x2.column_mut(1).fill(9.0);
+        x2.column_mut(seq.width + 1).fill(-9.0);
+        let (hs2, _) = g.forward(&x2, &seq);
+        for t in 2..seq.steps {
+            let c = t * seq.width + 1;
+            assert_eq!(hs.column(c), hs2.column(c));
+        }
+        assert_ne!(hs.column(1), hs2.column(1));
+    }
+
+    #[test]
+    fn matches_the_runtime_cell_within_f32_rounding() {
+        let (g, x, _, _) = setup();
+        let layer = g.to_layer();
+        let network = gpo_export::network::Network {
+            input_dim: 3,
+            layers: vec![layer],
+        };
+        let mut state = vec![];
+        let mut h = DMatrix::zeros(4, 1);
+        for t in 0..4 {
+            let xt = x.columns(t, 1).into_owned();
+            g.step(&xt, &mut h);
+            let got = gpo_export::reference::forward(&network.layers, xt.as_slice(), &mut state);
+            for (a, b) in h.iter().zip(&got) {
+                assert!((a - b).abs() < 1e-5, "step {t}: {a} vs {b}");
+            }
+        }
+    }
+}
