@@ -11,12 +11,9 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use gpo_train::algo::{Algo, Role};
-use gpo_train::config::TrainConfig;
-use gpo_train::env::TaskRef;
-use gpo_train::eval::evaluate;
-use gpo_train::plot::{mean_curves, mean_std, mean_std_cell, CurveGroup};
-use gpo_train::trainer::Trainer;
+use gpo_train::algo::Algo;
+
+mod support;
 
 const ALGOS: [Algo; 5] = [
     Algo::Ppo,
@@ -26,56 +23,6 @@ const ALGOS: [Algo; 5] = [
     Algo::GpoClip,
 ];
 const EVAL_EPISODES: usize = 100;
-
-struct Run {
-    task: String,
-    algo: Algo,
-    learner: f64,
-    guider: Option<f64>,
-    curve: Vec<(f64, f64)>,
-    steps: u64,
-    steps_per_s: f64,
-}
-
-fn train(task: &str, algo: Algo, seed: u64) -> Run {
-    let mut cfg = TrainConfig::defaults(task, algo);
-    cfg.seed = seed;
-    let mut t = Trainer::new(cfg).unwrap();
-    let mut curve = vec![];
-    let mut rates = vec![];
-    while !t.done() {
-        let m = t.step();
-        rates.push(m.steps_per_s);
-        if m.iteration % t.cfg.eval_every == 0 {
-            if let Some(l) = m.learner_return {
-                curve.push((m.env_steps as f64, l));
-            }
-        }
-    }
-    let eval = |role| {
-        evaluate(
-            &t.agent,
-            TaskRef::new(task),
-            role,
-            EVAL_EPISODES,
-            1_000 + seed,
-            false,
-        )
-    };
-    Run {
-        task: task.to_owned(),
-        algo,
-        learner: eval(Role::Learner).unwrap().mean,
-        guider: eval(Role::Guider).map(|r| r.mean),
-        curve,
-        steps: t.env_steps(),
-        // Median over iterations: robust to the machine's other load.
-        steps_per_s: {
-            rates.sort_by(f64::total_cmp);
-            rates[rates.len() / 2]
-        },
-    }
-}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -94,7 +41,7 @@ fn main() {
     for task in &tasks {
         for algo in ALGOS {
             for seed in 0..seeds {
-                let r = train(task, algo, seed);
+                let r = support::train(task, algo, seed, None, EVAL_EPISODES);
                 eprintln!(
                     "{task} {} seed {seed}: learner {:.1} guider {:?} ({:.0} steps/s)",
                     algo.name(),
@@ -106,11 +53,6 @@ fn main() {
             }
         }
     }
-    let cell = |task: &str, algo: Algo| -> Vec<&Run> {
-        runs.iter()
-            .filter(|r| r.task == task && r.algo == algo)
-            .collect()
-    };
     let mut md = String::new();
     writeln!(
         md,
@@ -131,41 +73,7 @@ fn main() {
     )
     .unwrap();
     for task in &tasks {
-        let steps = cell(task, Algo::Ppo).first().map_or(0, |r| r.steps);
-        writeln!(md, "## `{task}` ({steps} env steps per run)\n").unwrap();
-        writeln!(md, "| algorithm | learner | guider | training steps/s |").unwrap();
-        writeln!(md, "|---|---|---|---|").unwrap();
-        for algo in ALGOS {
-            let c = cell(task, algo);
-            let l: Vec<f64> = c.iter().map(|r| r.learner).collect();
-            let g: Vec<f64> = c.iter().filter_map(|r| r.guider).collect();
-            let (tp, _) = mean_std(&c.iter().map(|r| r.steps_per_s).collect::<Vec<_>>());
-            writeln!(
-                md,
-                "| `{}` | {} | {} | {tp:.0} |",
-                algo.name(),
-                mean_std_cell(&l, 1),
-                mean_std_cell(&g, 1)
-            )
-            .unwrap();
-        }
-        writeln!(md, "\n![{task}](continuous-{task}.svg)\n").unwrap();
-        let groups: Vec<CurveGroup> = ALGOS
-            .iter()
-            .map(|&algo| {
-                let runs = cell(task, algo)
-                    .iter()
-                    .map(|r| r.curve.as_slice())
-                    .collect();
-                (algo.name(), runs)
-            })
-            .collect();
-        mean_curves(
-            &out.join(format!("continuous-{task}.svg")),
-            &format!("{task}: learner return (mean ± std, {seeds} seeds)"),
-            &groups,
-        )
-        .unwrap();
+        support::section(&mut md, &out, "continuous", task, &ALGOS, &runs, 1, false);
     }
     std::fs::write(out.join("continuous.md"), &md).unwrap();
     print!("{md}");

@@ -93,6 +93,38 @@ fn rapier_runs_resume_bit_exactly_contacts_included() {
 }
 
 #[test]
+fn recurrent_runs_resume_bit_exactly_with_their_hidden_states() {
+    // ppo: recurrent learner and critic; advisor-co: recurrent auxiliary
+    // policy too; gpo-clip: recurrent learner beside a feed-forward guider.
+    let dir = tempfile::tempdir().unwrap();
+    for algo in [Algo::Ppo, Algo::AdvisorCo, Algo::GpoClip] {
+        let (n, m) = (2, 3);
+        let cfg = || {
+            let mut c = config_for("repeat-previous-easy", algo, 5, n + m);
+            c.memory = Some(gpo_train::config::MemoryNet {
+                encoder: vec![8],
+                gru: 8,
+                head: vec![8],
+            });
+            c
+        };
+        let straight = run(cfg(), n + m).checkpoint();
+        assert!(straight.state.memory.is_some(), "{}", algo.name());
+        let path = dir.path().join(format!("{}-gru.json", algo.name()));
+        run(cfg(), n).checkpoint().save(&path).unwrap();
+        let mut resumed = Trainer::resume(Checkpoint::load(&path).unwrap(), "ckpt").unwrap();
+        for _ in 0..m {
+            resumed.step();
+        }
+        assert!(
+            straight.to_bytes().unwrap() == resumed.checkpoint().to_bytes().unwrap(),
+            "{}: resuming a recurrent run changed it",
+            algo.name()
+        );
+    }
+}
+
+#[test]
 fn a_killed_writer_leaves_the_old_or_the_new_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");

@@ -18,10 +18,10 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::algo::{GuiderLoss, RlWeight, Role};
+use crate::config::MemoryNet;
 use crate::config::TrainConfig;
 use crate::dist::{DistKind, Scale};
 use crate::env::EnvSpec;
-use crate::config::MemoryNet;
 use crate::nets::{Act, Mlp, Net, NetCache, Param, RecurrentNet, Seq};
 use crate::normalizer::RunningNorm;
 use gpo_export::checkpoint::{self, ActionSpace, HeadParams, InputLayout, PolicySection};
@@ -218,9 +218,9 @@ impl Agent {
         // A network on the learner's input: recurrent when `memory` says so.
         let net = |rng: &mut R, input: usize, out: usize, gain: f64, memory: Option<&MemoryNet>| {
             match memory {
-                Some(m) => Net::Recurrent(RecurrentNet::new(
+                Some(m) => Net::Recurrent(Box::new(RecurrentNet::new(
                     rng, input, &m.encoder, m.gru, &m.head, out, act, gain,
-                )),
+                ))),
                 None => Net::Mlp(Mlp::new(rng, input, &cfg.hidden, out, act, gain)),
             }
         };

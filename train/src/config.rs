@@ -157,7 +157,8 @@ impl TrainConfig {
     /// The memory tasks' defaults: the paper's POPGym table (lr 5e-5, 64
     /// envs × 1024 steps, 30 epochs, 8 minibatches, γ 0.99, λ 1, ε 0.2,
     /// LeakyReLU, GRU 256) scaled to 2 cores: 32 envs × 64 steps (2048 per
-    /// iteration) in 4 minibatches of 8 whole sequences, 8 epochs, the
+    /// iteration) in 4 minibatches of 8 whole sequences, 4 epochs (8 took
+    /// 1.3× the time and learnt less per step on repeat-previous-easy), the
     /// [`MemoryNet::small`] network, lr 5e-4 to fit 5·10⁵ steps instead of
     /// 1.5·10⁷. Networks are separate (the learner is recurrent, the guider
     /// feed-forward on its privileged input).
@@ -165,7 +166,7 @@ impl TrainConfig {
         self.total_steps = 500_000;
         self.num_envs = 32;
         self.unroll = 64;
-        self.epochs = 8;
+        self.epochs = 4;
         self.minibatches = 4;
         self.lr = 5e-4;
         self.gamma = 0.99;
@@ -311,8 +312,7 @@ impl TrainConfig {
             ));
         }
         if let Some(m) = &self.memory {
-            if m.encoder.is_empty() || m.encoder.contains(&0) || m.gru == 0 || m.head.contains(&0)
-            {
+            if m.encoder.is_empty() || m.encoder.contains(&0) || m.gru == 0 || m.head.contains(&0) {
                 return Err(format!(
                     "memory needs at least one encoder layer and non-zero widths, got encoder = {:?}, gru = {}, head = {:?}",
                     m.encoder, m.gru, m.head

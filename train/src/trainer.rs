@@ -168,7 +168,10 @@ impl Trainer {
             None => ckpt.state.agent.memory(n),
         };
         let widths = [&memory.learner, &memory.aux, &memory.critic];
-        if widths.iter().any(|h| h.as_ref().is_some_and(|h| h.ncols() != n)) {
+        if widths
+            .iter()
+            .any(|h| h.as_ref().is_some_and(|h| h.ncols() != n))
+        {
             return Err(TrainError::Checkpoint {
                 path: path.to_owned(),
                 message: format!("state.memory does not hold {n} environments' states"),

@@ -584,4 +584,98 @@ mod tests {
             "{fd} vs {analytic}"
         );
     }
+
+    /// A recurrent agent on `repeat-previous-easy` and two rollouts, the
+    /// second starting from carried states and holding episode starts.
+    fn recurrent_setup(algo: Algo) -> (Agent, TrainConfig, Rollout) {
+        let mut cfg = TrainConfig::defaults("repeat-previous-easy", algo);
+        cfg.num_envs = 4;
+        cfg.unroll = 40;
+        cfg.minibatches = 2;
+        cfg.epochs = 1;
+        cfg.memory = Some(crate::config::MemoryNet {
+            encoder: vec![6],
+            gru: 5,
+            head: vec![6],
+        });
+        let mut env = env::make(&cfg.task, cfg.num_envs, 2, None).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let agent = Agent::new(&env.spec().clone(), &cfg, &mut rng);
+        let mut running = vec![0.0; cfg.num_envs];
+        let mut mem = agent.memory(cfg.num_envs);
+        let behaviour = algo.spec().behaviour;
+        let mut roll = || {
+            collect(
+                &agent,
+                env.as_mut(),
+                behaviour,
+                cfg.unroll,
+                &mut rng,
+                &mut running,
+                &mut mem,
+            )
+        };
+        roll();
+        let r = roll();
+        (agent, cfg, r)
+    }
+
+    #[test]
+    fn bptt_over_a_minibatch_of_sequences_reproduces_the_behaviour_log_probs() {
+        let (agent, _, r) = recurrent_setup(Algo::Ppo);
+        // The rollout began mid-episode (non-zero states) and saw episode starts.
+        let h0 = r.memory0.learner.as_ref().unwrap();
+        assert!(h0.abs().max() > 0.0 && r.reset.iter().any(|x| *x));
+        let inputs = Inputs::new(&agent, &r);
+        for envs in [vec![0, 1, 2, 3], vec![3, 1]] {
+            let (idx, seqs) = Seqs::of(&r, &envs);
+            let lx = inputs.learner.select_columns(idx.iter());
+            let (p, _) = agent.learner.forward(&lx, seqs.learner.as_ref());
+            let x = r.actions.select_columns(idx.iter());
+            let logp = agent.dist.log_prob(&p, &x);
+            for (k, &i) in idx.iter().enumerate() {
+                assert!(
+                    (logp[k] - r.logp_behaviour[i]).abs() < 1e-9,
+                    "sample {i}: {} vs {}",
+                    logp[k],
+                    r.logp_behaviour[i]
+                );
+            }
+            // The recurrent critic's values likewise.
+            let cx = inputs.critic.select_columns(idx.iter());
+            let (v, _) = agent.critic.forward(&cx, seqs.critic.as_ref());
+            for (k, &i) in idx.iter().enumerate() {
+                let (t, j) = (i / r.envs, i % r.envs);
+                assert!((v[k] - r.values[(t, j)]).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn every_algorithm_updates_a_recurrent_learner() {
+        for algo in Algo::ALL {
+            let (mut agent, cfg, r) = recurrent_setup(algo);
+            let before = agent.learner.clone();
+            let mut adam = Adam::new(cfg.lr);
+            let mut alpha = 0.5;
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+            let st = update(&mut agent, &mut adam, &cfg, &r, &mut alpha, &mut rng);
+            assert!(
+                st.grad_norm.is_finite() && st.grad_norm > 0.0,
+                "{}: {st:?}",
+                algo.name()
+            );
+            let gru_moved = match (&before.net, &agent.learner.net) {
+                (crate::nets::Net::Recurrent(a), crate::nets::Net::Recurrent(b)) => {
+                    a.gru.w_hh.value != b.gru.w_hh.value
+                }
+                _ => false,
+            };
+            assert!(gru_moved, "{}: the learner's GRU did not move", algo.name());
+            // The guider stays feed-forward on its privileged input.
+            if let Some(g) = agent.guider.as_ref() {
+                assert!(g.net.hidden().is_none());
+            }
+        }
+    }
 }

@@ -161,9 +161,7 @@ impl Gru {
             c.r.columns_mut(at, b).copy_from(&r);
             c.z.columns_mut(at, b).copy_from(&z);
             c.n.columns_mut(at, b).copy_from(&n);
-            c.gh_n
-                .columns_mut(at, b)
-                .copy_from(&gh.rows(2 * hd, hd));
+            c.gh_n.columns_mut(at, b).copy_from(&gh.rows(2 * hd, hd));
             hs.columns_mut(at, b).copy_from(&hn);
             h = hn;
         }
@@ -182,11 +180,7 @@ impl Gru {
         for t in (0..t_n).rev() {
             let at = t * b;
             let dh = dhs.columns(at, b) + &carry;
-            let (r, z, n) = (
-                c.r.columns(at, b),
-                c.z.columns(at, b),
-                c.n.columns(at, b),
-            );
+            let (r, z, n) = (c.r.columns(at, b), c.z.columns(at, b), c.n.columns(at, b));
             let (hp, ghn) = (c.h_prev.columns(at, b), c.gh_n.columns(at, b));
             let mut dgi = DMatrix::zeros(3 * hd, b);
             let mut dgh = DMatrix::zeros(3 * hd, b);
@@ -227,7 +221,12 @@ impl Gru {
 
     /// Parameters in a fixed order: `W_ih, W_hh, b_ih, b_hh`.
     pub fn params_mut(&mut self) -> [&mut Param; 4] {
-        [&mut self.w_ih, &mut self.w_hh, &mut self.b_ih, &mut self.b_hh]
+        [
+            &mut self.w_ih,
+            &mut self.w_hh,
+            &mut self.b_ih,
+            &mut self.b_hh,
+        ]
     }
 
     /// Read-only, same order.

@@ -20,7 +20,7 @@ pub enum Net {
     /// Feed-forward.
     Mlp(Mlp),
     /// Encoder → GRU → head.
-    Recurrent(RecurrentNet),
+    Recurrent(Box<RecurrentNet>),
 }
 
 /// Forward-pass state of either kind.
@@ -29,7 +29,7 @@ pub enum NetCache {
     /// Of [`Net::Mlp`].
     Mlp(MlpCache),
     /// Of [`Net::Recurrent`].
-    Recurrent(RecurrentCache),
+    Recurrent(Box<RecurrentCache>),
 }
 
 impl Net {
@@ -65,7 +65,7 @@ impl Net {
                     }
                 };
                 let (y, c) = r.forward(x, seq);
-                (y, NetCache::Recurrent(c))
+                (y, NetCache::Recurrent(Box::new(c)))
             }
         }
     }

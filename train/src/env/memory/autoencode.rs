@@ -107,7 +107,10 @@ mod tests {
     fn rules_rewards_and_lengths_match_popgym() {
         for (level, n) in [(Level::Easy, 52), (Level::Medium, 104), (Level::Hard, 156)] {
             let (ret, steps, term) = episode::<Autoencode>(level, 1, |_, _, s| argmax(s));
-            assert!((ret - 1.0).abs() < 1e-12 && steps == 2 * n - 1 && term, "{level:?}");
+            assert!(
+                (ret - 1.0).abs() < 1e-12 && steps == 2 * n - 1 && term,
+                "{level:?}"
+            );
             // Reciting what was watched, in reverse, is the same thing.
             // The last card is shown in the step that switches to play.
             let (mut watched, mut first_play) = (vec![], true);

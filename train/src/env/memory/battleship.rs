@@ -161,7 +161,10 @@ mod tests {
             let (ret, steps, term) = episode::<Battleship>(level, 1, |g, _, _| {
                 (0..b * b).find(|t| g.ships[*t] && !g.shot[*t]).unwrap_or(0)
             });
-            assert!((ret - 1.0).abs() < 1e-12 && steps == 12 && term, "{level:?}");
+            assert!(
+                (ret - 1.0).abs() < 1e-12 && steps == 12 && term,
+                "{level:?}"
+            );
             // Every tile once, in order: 0 (POPGym's comment); it ends when
             // the last ship tile is hit, so count the rest as misses.
             let mut next = 0;

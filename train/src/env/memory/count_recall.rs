@@ -140,7 +140,10 @@ mod tests {
                 let q = argmax(&o[kinds..]);
                 (s[q] * max).round() as usize
             });
-            assert!((ret - 1.0).abs() < 1e-12 && steps == len && term, "{level:?} {ret}");
+            assert!(
+                (ret - 1.0).abs() < 1e-12 && steps == len && term,
+                "{level:?} {ret}"
+            );
             // Counts never exceed max_count, and sum to the cards dealt.
             let mut t = 0;
             episode::<CountRecall>(level, 2, |g, _, _| {

@@ -156,10 +156,7 @@ impl<G: Game> GameEnv<G> {
     }
 
     fn observe_into(&self, j: usize, o: &mut DMatrix<f64>, s: &mut DMatrix<f64>) {
-        let (mut oc, mut sc) = (
-            vec![0.0; self.spec.obs_dim],
-            vec![0.0; self.spec.state_dim],
-        );
+        let (mut oc, mut sc) = (vec![0.0; self.spec.obs_dim], vec![0.0; self.spec.state_dim]);
         self.slots[j].game.observe(&mut oc, &mut sc);
         o.column_mut(j).copy_from_slice(&oc);
         s.column_mut(j).copy_from_slice(&sc);
@@ -287,7 +284,9 @@ pub fn make(task: &str, num_envs: usize, seed: u64) -> Option<Box<dyn VecEnv>> {
         repeat_previous::RepeatPrevious::NAME => {
             boxed::<repeat_previous::RepeatPrevious>(level, num_envs, seed)
         }
-        count_recall::CountRecall::NAME => boxed::<count_recall::CountRecall>(level, num_envs, seed),
+        count_recall::CountRecall::NAME => {
+            boxed::<count_recall::CountRecall>(level, num_envs, seed)
+        }
         autoencode::Autoencode::NAME => boxed::<autoencode::Autoencode>(level, num_envs, seed),
         battleship::Battleship::NAME => boxed::<battleship::Battleship>(level, num_envs, seed),
         noisy_cartpole::NoisyCartPole::NAME => {

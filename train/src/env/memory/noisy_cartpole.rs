@@ -116,7 +116,10 @@ mod tests {
                 let u = 1.0 * s[0] + 1.6 * s[2] - 18.0 * s[1] - 3.5 * s[3];
                 usize::from(u > 0.0)
             });
-            assert!((ret - 1.0).abs() < 1e-12 && steps == 200 && !term, "{level:?}");
+            assert!(
+                (ret - 1.0).abs() < 1e-12 && steps == 200 && !term,
+                "{level:?}"
+            );
             // Pushing one way only falls early, paid 1/200 per step survived.
             let (ret, steps, term) = episode::<NoisyCartPole>(level, 2, |_, _, _| 1);
             assert!(term && steps < 60 && (ret - steps as f64 / 200.0).abs() < 1e-12);

@@ -38,10 +38,7 @@ fn params(level: Level) -> (usize, usize) {
 impl RepeatPrevious {
     /// The card the next action is scored against.
     fn target(&self) -> Option<u16> {
-        self.hand
-            .len()
-            .checked_sub(self.k)
-            .map(|i| self.hand[i])
+        self.hand.len().checked_sub(self.k).map(|i| self.hand[i])
     }
 }
 
@@ -113,7 +110,10 @@ mod tests {
         ] {
             // The privileged state is exactly what a perfect player needs.
             let (ret, steps, term) = episode::<RepeatPrevious>(level, 1, |_, _, s| argmax(s));
-            assert!((ret - 1.0).abs() < 1e-12 && steps == len && term, "{level:?}");
+            assert!(
+                (ret - 1.0).abs() < 1e-12 && steps == len && term,
+                "{level:?}"
+            );
             // Always wrong: −1.
             let (ret, _, _) = episode::<RepeatPrevious>(level, 2, |g, _, _| {
                 g.target().map_or(0, |c| (suit(c) + 1) % 4)
@@ -128,8 +128,8 @@ mod tests {
                 assert_eq!(g.hand.len(), seen);
                 0
             });
-            // Suit 0 is right about a quarter of the time.
-            assert!(ret.abs() < 0.6, "{level:?} {ret}");
+            // Suit 0 is right about a quarter of the time: 2·¼ − 1 = −0.5.
+            assert!((ret + 0.5).abs() < 0.3, "{level:?} {ret}");
         }
         // With k = 4, the scored card is the one shown 3 steps before.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);

@@ -341,7 +341,6 @@ impl<S: Sim> VecEnv for PhysicsEnv<S> {
     }
 }
 
-
 /// Infos of every simulated task, in listing order.
 pub fn infos() -> [&'static SimInfo; 6] {
     [

@@ -1,0 +1,153 @@
+//! Shared by the comparison examples: train one run, evaluate it, and write a task's table and learning-curve plot.
+#![allow(dead_code)]
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use gpo_train::algo::{Algo, Role};
+use gpo_train::config::TrainConfig;
+use gpo_train::env::TaskRef;
+use gpo_train::eval::evaluate;
+use gpo_train::plot::{mean_curves, mean_std, mean_std_cell, CurveGroup};
+use gpo_train::trainer::Trainer;
+
+/// One finished run.
+pub struct Run {
+    pub task: String,
+    pub algo: Algo,
+    pub seed: u64,
+    /// Learner return, sampled actions.
+    pub learner: f64,
+    /// Learner return with the deployed (deterministic) action.
+    pub deployed: f64,
+    pub guider: Option<f64>,
+    /// `(env steps, learner return)` at each in-training evaluation.
+    pub curve: Vec<(f64, f64)>,
+    pub steps: u64,
+    pub steps_per_s: f64,
+}
+
+/// Trains `algo` on `task` with the task's defaults (and `steps` if given),
+/// then evaluates learner and guider on `episodes` episodes.
+pub fn train(task: &str, algo: Algo, seed: u64, steps: Option<u64>, episodes: usize) -> Run {
+    let mut cfg = TrainConfig::defaults(task, algo);
+    cfg.seed = seed;
+    if let Some(s) = steps {
+        cfg.total_steps = s;
+    }
+    let mut t = Trainer::new(cfg).unwrap();
+    let mut curve = vec![];
+    let mut rates = vec![];
+    while !t.done() {
+        let m = t.step();
+        rates.push(m.steps_per_s);
+        if m.iteration % t.cfg.eval_every == 0 {
+            if let Some(l) = m.learner_return {
+                curve.push((m.env_steps as f64, l));
+            }
+        }
+    }
+    let eval = |role, deterministic| {
+        evaluate(
+            &t.agent,
+            TaskRef::new(task),
+            role,
+            episodes,
+            1_000 + seed,
+            deterministic,
+        )
+    };
+    Run {
+        task: task.to_owned(),
+        algo,
+        seed,
+        learner: eval(Role::Learner, false).unwrap().mean,
+        deployed: eval(Role::Learner, true).unwrap().mean,
+        guider: eval(Role::Guider, false).map(|r| r.mean),
+        curve,
+        steps: t.env_steps(),
+        // Median over iterations: robust to the machine's other load.
+        steps_per_s: {
+            rates.sort_by(f64::total_cmp);
+            rates[rates.len() / 2]
+        },
+    }
+}
+
+/// Mean and std of the learner return of `algo` on `task` over its runs.
+pub fn learner_stats(runs: &[Run], task: &str, algo: Algo) -> (f64, f64) {
+    let v: Vec<f64> = cell(runs, task, algo).iter().map(|r| r.learner).collect();
+    mean_std(&v)
+}
+
+fn cell<'a>(runs: &'a [Run], task: &str, algo: Algo) -> Vec<&'a Run> {
+    runs.iter()
+        .filter(|r| r.task == task && r.algo == algo)
+        .collect()
+}
+
+/// Appends `task`'s table to `md` and writes its plot `OUT/PREFIX-TASK.svg`.
+#[allow(clippy::too_many_arguments)]
+pub fn section(
+    md: &mut String,
+    out: &Path,
+    prefix: &str,
+    task: &str,
+    algos: &[Algo],
+    runs: &[Run],
+    digits: usize,
+    deployed: bool,
+) {
+    let first = cell(runs, task, algos[0]);
+    let steps = first.first().map_or(0, |r| r.steps);
+    let seeds = first.len();
+    writeln!(md, "## `{task}` ({steps} env steps per run)\n").unwrap();
+    let (dh, dl) = if deployed {
+        (" learner, argmax |", "---|")
+    } else {
+        ("", "")
+    };
+    writeln!(
+        md,
+        "| algorithm | learner |{dh} guider | training steps/s |"
+    )
+    .unwrap();
+    writeln!(md, "|---|---|{dl}---|---|").unwrap();
+    for &algo in algos {
+        let c = cell(runs, task, algo);
+        let l: Vec<f64> = c.iter().map(|r| r.learner).collect();
+        let d: Vec<f64> = c.iter().map(|r| r.deployed).collect();
+        let g: Vec<f64> = c.iter().filter_map(|r| r.guider).collect();
+        let (tp, _) = mean_std(&c.iter().map(|r| r.steps_per_s).collect::<Vec<_>>());
+        let dcell = if deployed {
+            format!(" {} |", mean_std_cell(&d, digits))
+        } else {
+            String::new()
+        };
+        writeln!(
+            md,
+            "| `{}` | {} |{dcell} {} | {tp:.0} |",
+            algo.name(),
+            mean_std_cell(&l, digits),
+            mean_std_cell(&g, digits)
+        )
+        .unwrap();
+    }
+    writeln!(md, "\n![{task}]({prefix}-{task}.svg)\n").unwrap();
+    let groups: Vec<CurveGroup> = algos
+        .iter()
+        .map(|&algo| {
+            let curves = cell(runs, task, algo)
+                .iter()
+                .map(|r| r.curve.as_slice())
+                .collect();
+            (algo.name(), curves)
+        })
+        .collect();
+    mean_curves(
+        &out.join(format!("{prefix}-{task}.svg")),
+        &format!("{task}: learner return (mean ± std, {seeds} seeds)"),
+        &groups,
+    )
+    .unwrap();
+}
