@@ -1,4 +1,4 @@
-//! Training throughput, learning included: `gpo-clip` vs `ppo-asym` on TigerDoor and `cartpole-hard`, in one process.
+//! Training throughput, learning included: `gpo-clip` vs `ppo-asym` on TigerDoor, `cartpole-hard` and `repeat-previous-easy` (GRU learner), in one process.
 //!
 //! `cargo bench --bench training [-- TASK]`. The two trainers alternate iteration by
 //! iteration, so load from the rest of the machine falls on both alike;
@@ -44,6 +44,47 @@ fn batched_vs_loop() {
     }
     let looped = start.elapsed() / reps;
     println!("2×64 MLP forward+backward, 1024 samples: batched {batched:?}, per-sample loop {looped:?} ({:.1}× slower)", looped.as_secs_f64() / batched.as_secs_f64());
+}
+
+/// Forward + backward through time of the default recurrent learner
+/// (encoder 64 → GRU 64 → 64) over a minibatch of 8 sequences × 64 steps,
+/// against a 2×64 MLP on the same 512 columns: what the recurrence costs.
+fn gru_vs_mlp() {
+    use gpo_train::nets::{Act, Mlp, RecurrentNet, Seq};
+    use nalgebra::DMatrix;
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let act = Act::LeakyRelu { alpha: 0.01 };
+    let mut gru = RecurrentNet::new(&mut rng, 8, &[64], 64, &[64], 4, act, 1.0);
+    let mut mlp = Mlp::new(&mut rng, 8, &[64, 64], 4, act, 1.0);
+    let (t, b) = (64, 8);
+    let x = DMatrix::from_fn(8, t * b, |r, c| ((r * 31 + c * 17) % 13) as f64 * 0.1 - 0.6);
+    let dy = DMatrix::from_element(4, t * b, 1e-3);
+    let seq = Seq {
+        steps: t,
+        width: b,
+        reset: (0..t * b).map(|i| i % 51 == 0).collect(),
+        h0: DMatrix::zeros(64, b),
+    };
+    let reps = 30;
+    let (mut g, mut m) = (Duration::ZERO, Duration::ZERO);
+    // Interleaved, so the machine's other load falls on both.
+    for _ in 0..reps {
+        let start = Instant::now();
+        let (_, cache) = gru.forward(&x, &seq);
+        std::hint::black_box(gru.backward(&cache, &dy));
+        g += start.elapsed();
+        let start = Instant::now();
+        let (_, cache) = mlp.forward(&x);
+        std::hint::black_box(mlp.backward(&cache, &dy));
+        m += start.elapsed();
+    }
+    println!(
+        "GRU-64 learner forward+BPTT, 8 sequences × 64 steps: {:?}; 2×64 MLP on the same 512 columns: {:?} ({:.1}×)",
+        g / reps,
+        m / reps,
+        g.as_secs_f64() / m.as_secs_f64()
+    );
 }
 
 /// Interleaves `gpo-clip` and `ppo-asym` on `task` (task defaults, no
@@ -104,8 +145,13 @@ fn compare(task: &str, iterations: usize) {
 
 fn main() {
     batched_vs_loop();
+    gru_vs_mlp();
     let filter = std::env::args().nth(1).filter(|a| !a.starts_with('-'));
-    for (task, iterations) in [("tigerdoor", 60), ("cartpole-hard", 60)] {
+    for (task, iterations) in [
+        ("tigerdoor", 60),
+        ("cartpole-hard", 60),
+        ("repeat-previous-easy", 30),
+    ] {
         if filter.as_deref().is_none_or(|f| task.contains(f)) {
             compare(task, iterations);
         }

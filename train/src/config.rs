@@ -358,7 +358,7 @@ impl TrainConfig {
             }
             if !crate::env::accepts_noise(&self.task) {
                 return Err(format!(
-                    "noise applies to the simulated tasks, not {:?}",
+                    "noise applies to the rapier tasks, not {:?} (a memory task fixes its noise by level)",
                     self.task
                 ));
             }
