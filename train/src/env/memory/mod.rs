@@ -89,6 +89,9 @@ pub trait Game: std::fmt::Debug + Send + Serialize + DeserializeOwned + 'static 
     const NAME: &'static str;
     /// One line for `gpo tasks`.
     const DESCRIPTION: &'static str;
+    /// Simulated seconds per step (logs' `log_time`); 1 for the card and
+    /// board games, which have no physical time.
+    const DT: f64 = 1.0;
     /// Static facts at `level`.
     fn info(level: Level) -> GameInfo;
     /// A new episode.
@@ -143,12 +146,7 @@ impl<G: Game> GameEnv<G> {
                 state_dim: info.state_dim,
                 action: ActionSpace::Discrete { n: info.actions },
                 max_steps: info.max_steps,
-                // POPGym has no physical time but cart-pole's 0.02 s tick.
-                dt: if G::NAME == noisy_cartpole::NoisyCartPole::NAME {
-                    crate::env::physics::cartpole::DT
-                } else {
-                    1.0
-                },
+                dt: G::DT,
             },
             level,
             slots,
