@@ -62,26 +62,6 @@ pub struct GruCache {
     reset: Vec<bool>,
 }
 
-/// Gate activations of one step from `gi = W_ih x + b_ih` and `gh = W_hh h + b_hh`
-/// (both `[3H, B]`): `(r, z, n, h')`.
-fn gates(
-    gi: &DMatrix<f64>,
-    gh: &DMatrix<f64>,
-    h: &DMatrix<f64>,
-) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
-    let hd = h.nrows();
-    let b = h.ncols();
-    let r = DMatrix::from_fn(hd, b, |i, j| sigmoid(gi[(i, j)] + gh[(i, j)]));
-    let z = DMatrix::from_fn(hd, b, |i, j| sigmoid(gi[(hd + i, j)] + gh[(hd + i, j)]));
-    let n = DMatrix::from_fn(hd, b, |i, j| {
-        (gi[(2 * hd + i, j)] + r[(i, j)] * gh[(2 * hd + i, j)]).tanh()
-    });
-    let hn = DMatrix::from_fn(hd, b, |i, j| {
-        (1.0 - z[(i, j)]) * n[(i, j)] + z[(i, j)] * h[(i, j)]
-    });
-    (r, z, n, hn)
-}
-
 fn affine(w: &DMatrix<f64>, b: &DMatrix<f64>, x: &DMatrix<f64>) -> DMatrix<f64> {
     let mut y = w * x;
     for mut col in y.column_iter_mut() {
@@ -122,9 +102,14 @@ impl Gru {
 
     /// One step for `B` streams: `x` is `[I, B]`, `h` `[H, B]` is replaced by `h'`.
     pub fn step(&self, x: &DMatrix<f64>, h: &mut DMatrix<f64>) {
-        let gi = affine(&self.w_ih.value, &self.b_ih.value, x);
-        let gh = affine(&self.w_hh.value, &self.b_hh.value, h);
-        *h = gates(&gi, &gh, h).3;
+        let b = x.ncols();
+        let seq = Seq {
+            steps: 1,
+            width: b,
+            reset: vec![false; b],
+            h0: std::mem::replace(h, DMatrix::zeros(0, 0)),
+        };
+        *h = self.forward(x, &seq).0;
     }
 
     /// The states after every step, `[H, T·B]`, for inputs `x` (`[I, T·B]`).
@@ -147,6 +132,7 @@ impl Gru {
         };
         let mut hs = DMatrix::zeros(hd, total);
         let mut h = seq.h0.clone();
+        let mut gh = DMatrix::zeros(3 * hd, b);
         for t in 0..t_n {
             let at = t * b;
             for j in 0..b {
@@ -154,16 +140,26 @@ impl Gru {
                     h.column_mut(j).fill(0.0);
                 }
             }
-            let gi = gi_all.columns(at, b).into_owned();
-            let gh = affine(&self.w_hh.value, &self.b_hh.value, &h);
-            let (r, z, n, hn) = gates(&gi, &gh, &h);
-            c.h_prev.columns_mut(at, b).copy_from(&h);
-            c.r.columns_mut(at, b).copy_from(&r);
-            c.z.columns_mut(at, b).copy_from(&z);
-            c.n.columns_mut(at, b).copy_from(&n);
-            c.gh_n.columns_mut(at, b).copy_from(&gh.rows(2 * hd, hd));
-            hs.columns_mut(at, b).copy_from(&hn);
-            h = hn;
+            gh.gemm(1.0, &self.w_hh.value, &h, 0.0);
+            for j in 0..b {
+                let col = at + j;
+                for i in 0..hd {
+                    let ghr = gh[(i, j)] + self.b_hh.value[i];
+                    let ghz = gh[(hd + i, j)] + self.b_hh.value[hd + i];
+                    let ghn = gh[(2 * hd + i, j)] + self.b_hh.value[2 * hd + i];
+                    let r = sigmoid(gi_all[(i, col)] + ghr);
+                    let z = sigmoid(gi_all[(hd + i, col)] + ghz);
+                    let n = (gi_all[(2 * hd + i, col)] + r * ghn).tanh();
+                    let hp = h[(i, j)];
+                    c.h_prev[(i, col)] = hp;
+                    c.r[(i, col)] = r;
+                    c.z[(i, col)] = z;
+                    c.n[(i, col)] = n;
+                    c.gh_n[(i, col)] = ghn;
+                    hs[(i, col)] = (1.0 - z) * n + z * hp;
+                }
+            }
+            h.copy_from(&hs.columns(at, b));
         }
         (hs, c)
     }
@@ -174,46 +170,44 @@ impl Gru {
     pub fn backward(&mut self, c: &GruCache, dhs: &DMatrix<f64>) -> DMatrix<f64> {
         let (t_n, b) = (c.steps, c.width);
         let hd = self.hidden();
+        // Gate pre-activation gradients of every step; the weight gradients
+        // are one product each after the loop.
         let mut dgi_all = DMatrix::zeros(3 * hd, t_n * b);
+        let mut dgh_all = DMatrix::zeros(3 * hd, t_n * b);
         let mut carry = DMatrix::zeros(hd, b);
         let whh_t = self.w_hh.value.transpose();
         for t in (0..t_n).rev() {
             let at = t * b;
-            let dh = dhs.columns(at, b) + &carry;
-            let (r, z, n) = (c.r.columns(at, b), c.z.columns(at, b), c.n.columns(at, b));
-            let (hp, ghn) = (c.h_prev.columns(at, b), c.gh_n.columns(at, b));
-            let mut dgi = DMatrix::zeros(3 * hd, b);
-            let mut dgh = DMatrix::zeros(3 * hd, b);
             let mut dh_prev = DMatrix::zeros(hd, b);
             for j in 0..b {
+                let col = at + j;
                 for i in 0..hd {
-                    let g = dh[(i, j)];
-                    let (rv, zv, nv) = (r[(i, j)], z[(i, j)], n[(i, j)]);
+                    let g = dhs[(i, col)] + carry[(i, j)];
+                    let (rv, zv, nv) = (c.r[(i, col)], c.z[(i, col)], c.n[(i, col)]);
                     let dn = g * (1.0 - zv);
-                    let dz = g * (hp[(i, j)] - nv);
+                    let dz = g * (c.h_prev[(i, col)] - nv);
                     dh_prev[(i, j)] = g * zv;
                     let da_n = dn * (1.0 - nv * nv);
-                    let da_r = da_n * ghn[(i, j)] * rv * (1.0 - rv);
+                    let da_r = da_n * c.gh_n[(i, col)] * rv * (1.0 - rv);
                     let da_z = dz * zv * (1.0 - zv);
-                    dgi[(i, j)] = da_r;
-                    dgi[(hd + i, j)] = da_z;
-                    dgi[(2 * hd + i, j)] = da_n;
-                    dgh[(i, j)] = da_r;
-                    dgh[(hd + i, j)] = da_z;
-                    dgh[(2 * hd + i, j)] = da_n * rv;
+                    dgi_all[(i, col)] = da_r;
+                    dgi_all[(hd + i, col)] = da_z;
+                    dgi_all[(2 * hd + i, col)] = da_n;
+                    dgh_all[(i, col)] = da_r;
+                    dgh_all[(hd + i, col)] = da_z;
+                    dgh_all[(2 * hd + i, col)] = da_n * rv;
                 }
             }
-            self.w_hh.grad += &dgh * hp.transpose();
-            self.b_hh.grad += dgh.column_sum();
-            dh_prev += &whh_t * &dgh;
+            dh_prev.gemm(1.0, &whh_t, &dgh_all.columns(at, b), 1.0);
             for j in 0..b {
                 if c.reset[at + j] {
                     dh_prev.column_mut(j).fill(0.0);
                 }
             }
-            dgi_all.columns_mut(at, b).copy_from(&dgi);
             carry = dh_prev;
         }
+        self.w_hh.grad += &dgh_all * c.h_prev.transpose();
+        self.b_hh.grad += dgh_all.column_sum();
         self.w_ih.grad += &dgi_all * c.x.transpose();
         self.b_ih.grad += dgi_all.column_sum();
         self.w_ih.value.transpose() * dgi_all
