@@ -1,7 +1,7 @@
 //! Regenerates `docs/results/memory.md` and its plots: PPO, PPO-asym, GPO-penalty and GPO-clip with GRU learners on the POPGym memory tasks.
 //!
 //! `cargo run --release --example memory [-- SEEDS [STEPS [OUT_DIR [TASK…]]]]`
-//! (defaults: 3 seeds, 200 000 env steps per run, `docs/results`, the
+//! (defaults: 3 seeds, 500 000 env steps per run as `TrainConfig::defaults`, `docs/results`, the
 //! `-easy` level of all five tasks and `-hard` of `repeat-previous` and
 //! `noisy-position-cartpole`). Every run uses `TrainConfig::defaults` for its
 //! task (the paper's POPGym table scaled to 2 cores) with the same env
@@ -25,7 +25,7 @@ const EVAL_EPISODES: usize = 100;
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let seeds: u64 = args.get(1).map_or(3, |s| s.parse().unwrap());
-    let steps: u64 = args.get(2).map_or(200_000, |s| s.parse().unwrap());
+    let steps: u64 = args.get(2).map_or(500_000, |s| s.parse().unwrap());
     let out = PathBuf::from(args.get(3).map_or("docs/results", String::as_str));
     let tasks: Vec<String> = if args.len() > 4 {
         args[4..].to_vec()
@@ -88,7 +88,7 @@ fn main() {
     writeln!(
         md,
         "Regenerate: `cargo run --release --example memory` (hyperparameters: \
-         `TrainConfig::defaults`, `gpo train --task T --algo A` with `--steps {steps}` reproduces a run).\n"
+         `TrainConfig::defaults`; `gpo train --task T --algo A --seed S --steps {steps}` trains a run's networks).\n"
     )
     .unwrap();
     writeln!(md, "## Summary: does GPO-clip ≥ PPO-asym ≥ PPO hold?\n").unwrap();
