@@ -120,6 +120,32 @@ fn a_continuous_gru_controller_is_certified_one_step_at_a_time() {
     .unwrap();
     train_and_export(dir.path(), "cartpole-hard", &["--config", s(&cfg)]);
     rollout_and_replay(dir.path(), "3");
+    // The trainer's own f64 GRU, stepped through whole episodes, agrees with
+    // the frozen f32 controller within the default tolerance for such logs.
+    let trainer_log = dir.path().join("trainer.mcap");
+    let (code, _, err) = gpo(&[
+        "rollout",
+        "--checkpoint",
+        s(&dir.path().join("run/checkpoint.json")),
+        "--episodes",
+        "3",
+        "--policy",
+        "trainer",
+        "--out",
+        s(&trainer_log),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let model = dir.path().join("ctl/model.json");
+    let (code, out, err) = gpo(&[
+        "verify",
+        "replay",
+        "--log",
+        s(&trainer_log),
+        "--model",
+        s(&model),
+    ]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("PASS") && out.contains("1e-5"), "{out}");
     // The tanh head alone keeps the force inside [-1, 1]; the bounds must
     // prove a tighter limit for every h ∈ [-1, 1]^H, and not prove one that
     // the logged actions already break.
