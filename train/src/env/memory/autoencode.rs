@@ -16,7 +16,7 @@
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::deck::{suit, Shoe, DECK_SIZE};
+use super::deck::{decks_label, suit, Shoe, DECK_SIZE};
 use super::{one_hot, Game, GameInfo, Level, Outcome};
 
 /// One game.
@@ -41,7 +41,11 @@ fn decks(level: Level) -> usize {
 impl Game for Autoencode {
     const NAME: &'static str = "autoencode";
     const DESCRIPTION: &'static str =
-        "POPGym Autoencode: watch 52/104/156 cards, then output their suits in reverse order";
+        "POPGym Autoencode: watch a shoe of cards, then output their suits in reverse order";
+
+    fn level_params(level: Level) -> String {
+        decks_label(decks(level))
+    }
 
     fn info(level: Level) -> GameInfo {
         GameInfo {

@@ -79,8 +79,12 @@ impl Battleship {
 
 impl Game for Battleship {
     const NAME: &'static str = "battleship";
-    const DESCRIPTION: &'static str =
-        "POPGym Battleship: find 4 ships on an 8²/10²/12² board from hit/miss replies";
+    const DESCRIPTION: &'static str = "POPGym Battleship: find 4 ships from hit/miss replies";
+
+    fn level_params(level: Level) -> String {
+        let b = size(level);
+        format!("{b}×{b} board, {} actions", b * b)
+    }
 
     fn info(level: Level) -> GameInfo {
         let b = size(level);

@@ -15,7 +15,7 @@
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::deck::{colour, rank, suit, Shoe, DECK_SIZE};
+use super::deck::{colour, decks_label, rank, suit, Shoe, DECK_SIZE};
 use super::{one_hot, Game, GameInfo, Level, Outcome};
 
 /// One game.
@@ -70,7 +70,17 @@ impl CountRecall {
 impl Game for CountRecall {
     const NAME: &'static str = "count-recall";
     const DESCRIPTION: &'static str =
-        "POPGym CountRecall: answer how many cards of the queried colour/suit/rank were dealt";
+        "POPGym CountRecall: answer how many cards of the queried kind were dealt";
+
+    fn level_params(level: Level) -> String {
+        let (decks, kinds) = params(level);
+        let what = ["colours", "suits", "ranks"][usize::from(kinds > 2) + usize::from(kinds > 4)];
+        format!(
+            "{}, {kinds} {what}, {} actions",
+            decks_label(decks),
+            Self::max_count(level) + 1
+        )
+    }
 
     fn info(level: Level) -> GameInfo {
         let (decks, kinds) = params(level);

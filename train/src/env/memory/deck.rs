@@ -41,6 +41,15 @@ impl Shoe {
     }
 }
 
+/// `1 deck`, `2 decks`, … (for `gpo tasks`).
+pub fn decks_label(decks: usize) -> String {
+    if decks == 1 {
+        "1 deck".into()
+    } else {
+        format!("{decks} decks")
+    }
+}
+
 /// Suit index (0–3).
 pub fn suit(c: u16) -> usize {
     usize::from(c) % 4

@@ -92,6 +92,8 @@ pub trait Game: std::fmt::Debug + Send + Serialize + DeserializeOwned + 'static 
     /// Simulated seconds per step (logs' `log_time`); 1 for the card and
     /// board games, which have no physical time.
     const DT: f64 = 1.0;
+    /// What `level` sets, e.g. `2 decks, k = 32`.
+    fn level_params(level: Level) -> String;
     /// Static facts at `level`.
     fn info(level: Level) -> GameInfo;
     /// A new episode.
@@ -225,41 +227,33 @@ impl<G: Game> VecEnv for GameEnv<G> {
     }
 }
 
-/// `(name, description)` of every game.
-fn games() -> [(&'static str, &'static str); 5] {
+/// A game's name, description and level parameters.
+type GameEntry = (&'static str, &'static str, fn(Level) -> String);
+
+fn entry<G: Game>() -> GameEntry {
+    (G::NAME, G::DESCRIPTION, G::level_params)
+}
+
+/// Every game, in listing order.
+fn games() -> [GameEntry; 5] {
     [
-        (
-            repeat_previous::RepeatPrevious::NAME,
-            repeat_previous::RepeatPrevious::DESCRIPTION,
-        ),
-        (
-            count_recall::CountRecall::NAME,
-            count_recall::CountRecall::DESCRIPTION,
-        ),
-        (
-            autoencode::Autoencode::NAME,
-            autoencode::Autoencode::DESCRIPTION,
-        ),
-        (
-            battleship::Battleship::NAME,
-            battleship::Battleship::DESCRIPTION,
-        ),
-        (
-            noisy_cartpole::NoisyCartPole::NAME,
-            noisy_cartpole::NoisyCartPole::DESCRIPTION,
-        ),
+        entry::<repeat_previous::RepeatPrevious>(),
+        entry::<count_recall::CountRecall>(),
+        entry::<autoencode::Autoencode>(),
+        entry::<battleship::Battleship>(),
+        entry::<noisy_cartpole::NoisyCartPole>(),
     ]
 }
 
 /// Every memory task name with a description.
 pub fn tasks() -> Vec<(String, String)> {
     let mut out = vec![];
-    for (name, what) in games() {
+    for (name, what, params) in games() {
         for level in Level::ALL {
             let d = if level == Level::Easy {
-                what.to_owned()
+                format!("{what} ({})", params(level))
             } else {
-                format!("  … {} level", &level.suffix()[1..])
+                format!("  … {}", params(level))
             };
             out.push((format!("{name}{}", level.suffix()), d));
         }
@@ -269,7 +263,7 @@ pub fn tasks() -> Vec<(String, String)> {
 
 /// Whether `task` names a memory task.
 pub fn is_memory_task(task: &str) -> bool {
-    Level::split(task).is_some_and(|(base, _)| games().iter().any(|(n, _)| *n == base))
+    Level::split(task).is_some_and(|(base, _)| games().iter().any(|(n, _, _)| *n == base))
 }
 
 /// Builds `num_envs` games of `task`, or `None` if it is not a memory task.

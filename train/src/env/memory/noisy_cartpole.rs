@@ -58,8 +58,12 @@ impl NoisyCartPole {
 impl Game for NoisyCartPole {
     const NAME: &'static str = "noisy-position-cartpole";
     const DESCRIPTION: &'static str =
-        "POPGym NoisyPositionOnlyCartPole: balance from noisy [x, θ] (σ 0.1/0.2/0.3), rapier2d";
+        "POPGym NoisyPositionOnlyCartPole: balance from noisy [x, θ] in rapier2d";
     const DT: f64 = crate::env::physics::cartpole::DT;
+
+    fn level_params(level: Level) -> String {
+        format!("σ = {}", sigma(level))
+    }
 
     fn info(_level: Level) -> GameInfo {
         GameInfo {

@@ -14,7 +14,7 @@
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::deck::{suit, Shoe, DECK_SIZE};
+use super::deck::{decks_label, suit, Shoe, DECK_SIZE};
 use super::{one_hot, Game, GameInfo, Level, Outcome};
 
 /// One game.
@@ -45,7 +45,12 @@ impl RepeatPrevious {
 impl Game for RepeatPrevious {
     const NAME: &'static str = "repeat-previous";
     const DESCRIPTION: &'static str =
-        "POPGym RepeatPrevious: output the suit of the card shown k−1 steps ago (k 4/32/64)";
+        "POPGym RepeatPrevious: output the suit of the card shown k−1 steps ago";
+
+    fn level_params(level: Level) -> String {
+        let (decks, k) = params(level);
+        format!("{}, k = {k}", decks_label(decks))
+    }
 
     fn info(level: Level) -> GameInfo {
         let (decks, _) = params(level);
