@@ -79,8 +79,10 @@ fn main() {
          POPGym's, 1.0 at best. The learner is a GRU network (encoder 64 LeakyReLU → GRU 64 → 64 → \
          head, `MemoryNet::small`; the paper's 128→256 / GRU 256 / 128-128 is `MemoryNet::paper`); \
          the guider is feed-forward on `[s, o]`, where `s` is the task's privileged state (see each \
-         task's module in `train/src/env/memory/`). {steps} env steps per run instead of the paper's \
-         1.5·10⁷; all {} runs took {:.0} min on this machine, two at a time.\n",
+         task's module in `train/src/env/memory/`). GPO's parameters are the paper's POPGym column: \
+         KL target 0.1, clip ρ 10, learner RL weight α 0 (0.001, 1.2 and 1 on the cart-pole). \
+         {steps} env steps per run instead of the paper's 1.5·10⁷; all {} runs took {:.0} min on \
+         this machine, two at a time.\n",
         jobs.len(),
         wall / 60.0
     )

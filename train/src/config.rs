@@ -161,8 +161,17 @@ impl TrainConfig {
     /// 1.3× the time and learnt less per step on repeat-previous-easy), the
     /// [`MemoryNet::small`] network, lr 5e-4 to fit 5·10⁵ steps instead of
     /// 1.5·10⁷. Networks are separate (the learner is recurrent, the guider
-    /// feed-forward on its privileged input).
+    /// feed-forward on its privileged input). GPO's own parameters are the
+    /// paper's POPGym column: KL target 0.1, clip ρ 10 and learner RL weight
+    /// α 0 on the card and board games; 0.001, 1.2 and 1 on the cart-pole.
     fn memory(mut self) -> Self {
+        use crate::env::memory::Game as _;
+        let cartpole = self
+            .task
+            .starts_with(crate::env::memory::noisy_cartpole::NoisyCartPole::NAME);
+        self.kl_target = if cartpole { 0.001 } else { 0.1 };
+        self.inner_clip = InnerClip::Ratio(if cartpole { 1.2 } else { 10.0 });
+        self.rl_coef = if cartpole { 1.0 } else { 0.0 };
         self.total_steps = 500_000;
         self.num_envs = 32;
         self.unroll = 64;
