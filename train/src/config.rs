@@ -440,4 +440,27 @@ mod tests {
             .to_string();
         assert!(e.contains("lr") || e.contains("invalid type"), "{e}");
     }
+
+    #[test]
+    fn memory_defaults_follow_the_papers_popgym_column() {
+        let c = TrainConfig::defaults("count-recall-easy", Algo::GpoClip);
+        assert_eq!(
+            (c.lr, c.gamma, c.gae_lambda, c.clip_eps),
+            (5e-4, 0.99, 1.0, 0.2)
+        );
+        assert_eq!((c.ent_coef, c.vf_coef, c.max_grad_norm), (0.0, 1.0, 0.5));
+        assert_eq!(c.activation, "leaky_relu");
+        assert_eq!(
+            (c.kl_target, c.inner_clip, c.rl_coef),
+            (0.1, InnerClip::Ratio(10.0), 0.0)
+        );
+        assert_eq!(c.memory, Some(MemoryNet::small()));
+        assert!(!c.shared);
+        let c = TrainConfig::defaults("noisy-position-cartpole-hard", Algo::GpoClip);
+        assert_eq!(
+            (c.kl_target, c.inner_clip, c.rl_coef),
+            (0.001, InnerClip::Ratio(1.2), 1.0)
+        );
+        assert!(c.validate().is_ok());
+    }
 }
