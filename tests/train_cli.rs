@@ -16,6 +16,17 @@ fn tasks_and_algos_are_listed_one_per_line() {
     assert_eq!(names[..2], ["tigerdoor", "tigerdoor-alt"]);
     let mut want = vec![];
     for base in [
+        "repeat-previous",
+        "count-recall",
+        "autoencode",
+        "battleship",
+        "noisy-position-cartpole",
+    ] {
+        for suffix in ["-easy", "-medium", "-hard"] {
+            want.push(format!("{base}{suffix}"));
+        }
+    }
+    for base in [
         "cartpole",
         "inverted-double-pendulum",
         "reacher",
