@@ -309,11 +309,6 @@ impl Agent {
         }
     }
 
-    /// Whether the learner is recurrent.
-    pub fn is_recurrent(&self) -> bool {
-        self.learner.net.hidden().is_some()
-    }
-
     /// Distribution parameters of `role` for one step of raw observations
     /// and states. The learner's (and auxiliary policy's) recurrent state in
     /// `mem` advances on every call, whichever role acts, since the learner

@@ -155,11 +155,12 @@ impl<G: Game> GameEnv<G> {
         }
     }
 
+    /// Writes env `j`'s observation and state into column `j` of `o` and `s` (zeroed).
     fn observe_into(&self, j: usize, o: &mut DMatrix<f64>, s: &mut DMatrix<f64>) {
-        let (mut oc, mut sc) = (vec![0.0; self.spec.obs_dim], vec![0.0; self.spec.state_dim]);
-        self.slots[j].game.observe(&mut oc, &mut sc);
-        o.column_mut(j).copy_from_slice(&oc);
-        s.column_mut(j).copy_from_slice(&sc);
+        self.slots[j].game.observe(
+            o.column_mut(j).as_mut_slice(),
+            s.column_mut(j).as_mut_slice(),
+        );
     }
 }
 
@@ -184,7 +185,10 @@ impl<G: Game> VecEnv for GameEnv<G> {
 
     fn step(&mut self, actions: &DMatrix<f64>) -> Step {
         let b = self.slots.len();
-        let n = G::info(self.level).actions;
+        let n = match self.spec.action {
+            ActionSpace::Discrete { n } => n,
+            ActionSpace::Continuous { .. } => 1,
+        };
         let mut out = Step {
             reward: vec![0.0; b],
             terminated: vec![false; b],
@@ -206,10 +210,7 @@ impl<G: Game> VecEnv for GameEnv<G> {
             out.terminated[j] = r.terminated;
             out.truncated[j] = r.truncated && !r.terminated;
             if r.terminated || r.truncated {
-                let (mut fo, mut fs) = (out.final_obs.clone(), out.final_state.clone());
-                self.observe_into(j, &mut fo, &mut fs);
-                out.final_obs.column_mut(j).copy_from(&fo.column(j));
-                out.final_state.column_mut(j).copy_from(&fs.column(j));
+                self.observe_into(j, &mut out.final_obs, &mut out.final_state);
                 let slot = &mut self.slots[j];
                 slot.game = G::reset(self.level, &mut slot.rng);
             }
