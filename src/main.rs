@@ -27,6 +27,8 @@ struct Cli {
 enum Command {
     /// Train a learner (and guider) with an algorithm of the PPO/GPO family.
     Train(commands::train::TrainArgs),
+    /// Print a commented default training configuration, or check one.
+    Config(commands::config::ConfigArgs),
     /// Evaluate a checkpoint's learner and guider.
     Eval(commands::train::EvalArgs),
     /// Record the frozen learner acting in simulation to an MCAP log.
@@ -46,6 +48,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Train(args) => commands::train::run(&args),
+        Command::Config(args) => commands::config::run(&args),
         Command::Eval(args) => commands::train::eval(&args),
         Command::Rollout(args) => commands::rollout::run(&args),
         Command::Export(args) => commands::export::run(&args),

@@ -139,16 +139,21 @@ fn a_killed_writer_leaves_the_old_or_the_new_checkpoint() {
             "--steps",
             "100000000",
         ];
-        args.extend([
-            "--checkpoint-every",
-            "1",
-            "--quiet",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        args.extend(["--checkpoint-every", "1", "--quiet"]);
         if round > 0 && out.join("checkpoint.json").exists() {
+            args = vec![
+                "train",
+                "--steps",
+                "100000000",
+                "--checkpoint-every",
+                "1",
+                "--quiet",
+            ];
             args.push("--resume");
+        } else {
+            args.push("--out");
         }
+        args.push(out.to_str().unwrap());
         let mut child = Command::new(env!("CARGO_BIN_EXE_gpo"))
             .args(&args)
             .stdout(Stdio::null())

@@ -9,7 +9,9 @@ macro_rules! say {
     }};
 }
 
+pub mod config;
 pub mod export;
+pub mod interrupt;
 pub mod rollout;
 pub mod train;
 pub mod verify;

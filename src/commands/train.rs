@@ -16,17 +16,20 @@ use gpo_train::env;
 use gpo_train::eval::evaluate;
 use gpo_train::plot::{self, Series};
 use gpo_train::trainer::Trainer;
+use serde::{Deserialize, Serialize};
+
+use super::interrupt;
 
 /// Arguments of `gpo train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Task (`gpo tasks`).
-    #[arg(long, default_value = "tigerdoor-alt")]
-    task: String,
-    /// Algorithm (`gpo algos`). The default is the GPO variant that reached the
-    /// optimum on every seed of docs/results/didactic.md.
-    #[arg(long, default_value = "gpo-penalty")]
-    algo: String,
+    /// Task (`gpo tasks`) [default: the config's `task`, else tigerdoor-alt].
+    #[arg(long)]
+    task: Option<String>,
+    /// Algorithm (`gpo algos`) [default: the config's `algo`, else gpo-penalty, the GPO
+    /// variant that reached the optimum on every seed of docs/results/didactic.md].
+    #[arg(long)]
+    algo: Option<String>,
     /// Seed of every random stream.
     #[arg(long)]
     seed: Option<u64>,
@@ -37,19 +40,19 @@ pub struct TrainArgs {
     /// (simulated tasks; e.g. `--task cartpole-stateless --noise 0.5`).
     #[arg(long, value_name = "SIGMA")]
     noise: Option<f64>,
-    /// TOML file whose keys override the task's defaults (unknown keys are errors).
+    /// TOML file of hyperparameters (`gpo config --print-default` writes one; unknown keys are errors).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Output directory: checkpoint.json, metrics.jsonl, curves.svg.
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
-    /// Continue the run in DIR from its checkpoint (bit-exactly; --steps may raise the total).
-    #[arg(long)]
-    resume: bool,
+    /// Output directory: checkpoint.json, metrics.jsonl, curves.svg, summary.json.
+    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
+    out: Option<PathBuf>,
+    /// Continue the run in DIR from its checkpoint, bit-exactly (--steps may raise the total).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "task", "algo", "seed", "noise", "config", "force"])]
+    resume: Option<PathBuf>,
     /// Start a new run even if DIR holds one (its checkpoint and metrics are replaced).
-    #[arg(long, conflicts_with = "resume")]
+    #[arg(long)]
     force: bool,
-    /// Write the checkpoint every N iterations (and always at the end).
+    /// Write the checkpoint every N iterations (and always at the end, and on Ctrl-C).
     #[arg(long, default_value_t = 10, value_name = "N")]
     checkpoint_every: u64,
     /// No progress bar.
@@ -57,11 +60,15 @@ pub struct TrainArgs {
     quiet: bool,
 }
 
-fn parse_algo(name: &str) -> Result<Algo> {
+pub(crate) fn parse_algo(name: &str) -> Result<Algo> {
     Algo::parse(name).with_context(|| {
+        let known = Algo::ALL.map(|a| a.name());
+        let hint = env::closest(name, known)
+            .map(|s| format!("did you mean {s:?}? "))
+            .unwrap_or_default();
         format!(
-            "unknown algorithm {name:?}; one of: {}",
-            Algo::ALL.map(|a| a.name()).join(", ")
+            "unknown algorithm {name:?}; {hint}one of: {}",
+            known.join(", ")
         )
     })
 }
@@ -93,58 +100,104 @@ fn write_curves(out: &Path, metrics: &[Point], title: &str) -> Result<()> {
     Ok(())
 }
 
-/// Runs `gpo train`.
-pub fn run(args: &TrainArgs) -> Result<ExitCode> {
-    let ckpt_path = args.out.join("checkpoint.json");
-    let mut trainer = if args.resume {
-        let ckpt = Checkpoint::load(&ckpt_path)?;
-        let mut t = Trainer::resume(ckpt, &ckpt_path.display().to_string())?;
-        if let Some(steps) = args.steps {
-            t.cfg.total_steps = steps;
-        }
-        t
-    } else {
-        if ckpt_path.exists() && !args.force {
-            bail!("{}: a run already exists here; pass --resume to continue it or choose another --out (or --force to start over)", ckpt_path.display());
-        }
-        let algo = parse_algo(&args.algo)?;
-        // An unknown task is Trainer::new's typed error (with a suggestion).
-        let mut cfg = TrainConfig::defaults(&args.task, algo);
-        if let Some(path) = &args.config {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            cfg = TrainConfig::with_toml(&cfg, &text, &path.display().to_string())?;
-            cfg.task = args.task.clone();
-            cfg.algo = algo;
-        }
-        if let Some(seed) = args.seed {
-            cfg.seed = seed;
-        }
-        if let Some(steps) = args.steps {
-            cfg.total_steps = steps;
-        }
-        if args.noise.is_some() {
-            cfg.noise = args.noise;
-        }
-        cfg.validate()
-            .map_err(|m| anyhow::anyhow!("invalid configuration: {m}"))?;
-        Trainer::new(cfg)?
-    };
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    let metrics_path = args.out.join("metrics.jsonl");
-    if !args.resume {
-        // A fresh run starts a fresh log.
-        std::fs::write(&metrics_path, b"")
-            .with_context(|| format!("writing {}", metrics_path.display()))?;
+/// A new run's trainer from the command line (task, algorithm, config file, overrides).
+pub(crate) fn new_trainer(
+    task: Option<&str>,
+    algo: Option<&str>,
+    config: Option<&Path>,
+    seed: Option<u64>,
+    steps: Option<u64>,
+    noise: Option<f64>,
+) -> Result<Trainer> {
+    let algo = algo.map(parse_algo).transpose()?;
+    let text = config
+        .map(|p| std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display())))
+        .transpose()?;
+    let path = config.map(|p| p.display().to_string());
+    let file = text.as_deref().zip(path.as_deref());
+    let mut cfg = TrainConfig::resolve(file, task, algo)?;
+    if let Some(seed) = seed {
+        cfg.seed = seed;
     }
+    if let Some(steps) = steps {
+        cfg.total_steps = steps;
+    }
+    if noise.is_some() {
+        cfg.noise = noise;
+    }
+    cfg.validate()
+        .map_err(|m| anyhow::anyhow!("invalid configuration: {m}"))?;
+    // An unknown task is Trainer::new's typed error (with a suggestion).
+    Ok(Trainer::new(cfg)?)
+}
+
+/// A run's trainer resumed from `dir/checkpoint.json`.
+pub(crate) fn resume_trainer(dir: &Path, steps: Option<u64>) -> Result<Trainer> {
+    let ckpt_path = dir.join("checkpoint.json");
+    if !ckpt_path.exists() {
+        bail!(
+            "{}: no checkpoint to resume; a run starts with `gpo train --out {}`",
+            ckpt_path.display(),
+            dir.display()
+        );
+    }
+    let ckpt = Checkpoint::load(&ckpt_path)?;
+    let mut t = Trainer::resume(ckpt, &ckpt_path.display().to_string())?;
+    if let Some(steps) = steps {
+        t.cfg.total_steps = steps;
+    }
+    Ok(t)
+}
+
+/// How a training loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Ended {
+    /// `total_steps` reached.
+    Done,
+    /// Ctrl-C or SIGTERM: the checkpoint is at the last whole iteration.
+    Interrupted,
+}
+
+/// Trains until done or interrupted, writing `dir/metrics.jsonl` (appended
+/// on resume, started afresh otherwise), checkpoints and `curves.svg`, with
+/// a progress bar (iterations, rate, ETA, latest returns) unless `quiet`.
+pub(crate) fn train_loop(
+    trainer: &mut Trainer,
+    dir: &Path,
+    fresh: bool,
+    checkpoint_every: u64,
+    quiet: bool,
+) -> Result<Ended> {
+    let ckpt_path = dir.join("checkpoint.json");
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let metrics_path = dir.join("metrics.jsonl");
+    // A fresh run starts a fresh log; a resumed one drops what was logged
+    // after its checkpoint (a killed process), since it re-does those iterations.
+    let kept: String = if fresh {
+        String::new()
+    } else {
+        std::fs::read_to_string(&metrics_path)
+            .unwrap_or_default()
+            .lines()
+            .filter(|l| {
+                serde_json::from_str::<serde_json::Value>(l)
+                    .ok()
+                    .and_then(|v| v["iteration"].as_u64())
+                    .is_some_and(|i| i <= trainer.iteration)
+            })
+            .flat_map(|l| [l, "\n"])
+            .collect()
+    };
+    gpo_export::output::write_file(&metrics_path, kept.as_bytes(), true)
+        .with_context(|| format!("writing {}", metrics_path.display()))?;
+    // A summary of an earlier (or shorter) run no longer describes this one.
+    let _ = std::fs::remove_file(dir.join(SUMMARY));
     let mut log = OpenOptions::new()
         .append(true)
         .create(true)
         .open(&metrics_path)
         .with_context(|| format!("opening {}", metrics_path.display()))?;
-    let mut history: Vec<Point> = std::fs::read_to_string(&metrics_path)
-        .unwrap_or_default()
+    let mut history: Vec<Point> = kept
         .lines()
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
         .map(|v| {
@@ -155,23 +208,28 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
             )
         })
         .collect();
+    interrupt::install();
     let total = trainer.cfg.iterations();
-    let bar = if args.quiet {
+    let bar = if quiet {
         ProgressBar::hidden()
     } else {
         ProgressBar::new(total)
     };
     bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} it  {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} it, {per_sec}, ETA {eta}  {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_position(trainer.iteration);
+    bar.reset_eta();
     let title = format!(
         "{} on {} (seed {})",
         trainer.cfg.algo.name(),
         trainer.cfg.task,
         trainer.cfg.seed
     );
+    let mut ended = Ended::Done;
     while !trainer.done() {
         let m = trainer.step();
         writeln!(log, "{}", m.to_json())
@@ -187,12 +245,58 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
             m.alpha
         ));
         bar.set_position(trainer.iteration);
-        if trainer.iteration % args.checkpoint_every.max(1) == 0 || trainer.done() {
+        let stop = interrupt::requested();
+        if stop || trainer.iteration % checkpoint_every.max(1) == 0 || trainer.done() {
             trainer.checkpoint().save(&ckpt_path)?;
+        }
+        if stop && !trainer.done() {
+            ended = Ended::Interrupted;
+            break;
         }
     }
     bar.finish_and_clear();
-    write_curves(&args.out, &history, &title)?;
+    write_curves(dir, &history, &title)?;
+    if ended == Ended::Interrupted {
+        eprintln!(
+            "interrupted after iteration {} of {} ({} env steps); checkpoint written to {}\n\
+             resume bit-exactly with: gpo train --resume {}",
+            trainer.iteration,
+            total,
+            trainer.env_steps(),
+            ckpt_path.display(),
+            dir.display()
+        );
+    }
+    Ok(ended)
+}
+
+/// `summary.json`: written when a run has reached its `total_steps`; `gpo
+/// report` counts a run as finished only if it has one.
+pub const SUMMARY: &str = "summary.json";
+
+/// The final evaluation of a finished run (`DIR/summary.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Task.
+    pub task: String,
+    /// Algorithm.
+    pub algo: String,
+    /// Seed.
+    pub seed: u64,
+    /// Environment steps trained.
+    pub env_steps: u64,
+    /// Episodes per evaluation below.
+    pub episodes: usize,
+    /// Learner return with sampled actions: mean, std over episodes.
+    pub learner_return: [f64; 2],
+    /// Learner return with the deployed (argmax or mean) action.
+    pub learner_return_deterministic: [f64; 2],
+    /// Guider return with sampled actions (`None` for algorithms without a guider).
+    pub guider_return: Option<[f64; 2]>,
+}
+
+/// Evaluates a finished run and writes `dir/summary.json`.
+pub(crate) fn summarize(trainer: &Trainer, dir: &Path) -> Result<Summary> {
     // The in-training evaluations are small; the summary gets its own.
     // (Simulated episodes are up to 1000 steps long: fewer, longer ones.)
     let episodes = if env::accepts_noise(&trainer.cfg.task) {
@@ -201,32 +305,82 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         trainer.cfg.eval_episodes.max(2000)
     };
     let seed = trainer.cfg.seed ^ 0x5eed;
-    let show = |role| {
+    let eval = |role, deterministic| {
         evaluate(
             &trainer.agent,
             trainer.cfg.task_ref(),
             role,
             episodes,
             seed,
-            false,
+            deterministic,
         )
-        .map_or("n/a".to_owned(), |r| {
-            format!("{:.3} ± {:.3}", r.mean, r.std)
-        })
+        .map(|r| [r.mean, r.std])
     };
+    let learner = eval(Role::Learner, false).context("the run has no learner to evaluate")?;
+    let summary = Summary {
+        task: trainer.cfg.task.clone(),
+        algo: trainer.cfg.algo.name().into(),
+        seed: trainer.cfg.seed,
+        env_steps: trainer.env_steps(),
+        episodes,
+        learner_return: learner,
+        learner_return_deterministic: eval(Role::Learner, true).unwrap_or(learner),
+        guider_return: eval(Role::Guider, false),
+    };
+    let path = dir.join(SUMMARY);
+    let text = serde_json::to_string_pretty(&summary)?;
+    gpo_export::output::write_file(&path, text.as_bytes(), true)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(summary)
+}
+
+/// `"m ± s"` with three decimals.
+pub(crate) fn pm(v: [f64; 2]) -> String {
+    format!("{:.3} ± {:.3}", v[0], v[1])
+}
+
+/// Runs `gpo train`.
+pub fn run(args: &TrainArgs) -> Result<ExitCode> {
+    let (mut trainer, dir, fresh) = match (&args.resume, &args.out) {
+        (Some(dir), _) => (resume_trainer(dir, args.steps)?, dir.clone(), false),
+        (None, Some(dir)) => {
+            let ckpt_path = dir.join("checkpoint.json");
+            if ckpt_path.exists() && !args.force {
+                bail!("{}: a run already exists here; continue it with `gpo train --resume {}`, choose another --out, or pass --force to start over", ckpt_path.display(), dir.display());
+            }
+            let t = new_trainer(
+                args.task.as_deref(),
+                args.algo.as_deref(),
+                args.config.as_deref(),
+                args.seed,
+                args.steps,
+                args.noise,
+            )?;
+            (t, dir.clone(), true)
+        }
+        (None, None) => bail!("give --out DIR for a new run or --resume DIR to continue one"),
+    };
+    if train_loop(&mut trainer, &dir, fresh, args.checkpoint_every, args.quiet)?
+        == Ended::Interrupted
+    {
+        return Ok(ExitCode::from(130));
+    }
+    let s = summarize(&trainer, &dir)?;
     say!(
-        "trained {} on {} for {} env steps: learner return {}, guider return {} ({episodes} sampled episodes)",
-        trainer.cfg.algo.name(),
-        trainer.cfg.task,
-        trainer.env_steps(),
-        show(Role::Learner),
-        show(Role::Guider),
+        "trained {} on {} for {} env steps: learner return {}, guider return {} ({} sampled episodes)",
+        s.algo,
+        s.task,
+        s.env_steps,
+        pm(s.learner_return),
+        s.guider_return.map_or("n/a".into(), pm),
+        s.episodes
     );
     say!(
-        "wrote {}, {}, {}",
-        ckpt_path.display(),
-        metrics_path.display(),
-        args.out.join("curves.svg").display()
+        "wrote {}, {}, {}, {}",
+        dir.join("checkpoint.json").display(),
+        dir.join("metrics.jsonl").display(),
+        dir.join("curves.svg").display(),
+        dir.join(SUMMARY).display()
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -128,6 +128,51 @@ impl MemoryNet {
     }
 }
 
+include!(concat!(env!("OUT_DIR"), "/config_docs.rs"));
+
+/// The task of `gpo train` when none is given.
+pub const DEFAULT_TASK: &str = "tigerdoor-alt";
+
+/// The algorithm of `gpo train` when none is given: the GPO variant that
+/// reached the optimum on every seed of docs/results/didactic.md.
+pub const DEFAULT_ALGO: Algo = Algo::GpoPenalty;
+
+/// A TOML value on one line (tables inline), as `key = value` takes it.
+fn inline(v: &toml::Value) -> String {
+    match v {
+        toml::Value::Table(t) => {
+            let parts: Vec<String> = t
+                .iter()
+                .map(|(k, v)| format!("{k} = {}", inline(v)))
+                .collect();
+            format!("{{ {} }}", parts.join(", "))
+        }
+        toml::Value::Array(a) => {
+            let parts: Vec<String> = a.iter().map(inline).collect();
+            format!("[{}]", parts.join(", "))
+        }
+        other => other.to_string(),
+    }
+}
+
+/// Greedy word wrap at `width` characters.
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines = vec![String::new()];
+    for word in text.split_whitespace() {
+        let last = lines.last_mut().map_or(0, |l| l.chars().count());
+        if last > 0 && last + 1 + word.chars().count() > width {
+            lines.push(String::new());
+        }
+        if let Some(l) = lines.last_mut() {
+            if !l.is_empty() {
+                l.push(' ');
+            }
+            l.push_str(word);
+        }
+    }
+    lines
+}
+
 fn one() -> f64 {
     1.0
 }
@@ -300,6 +345,98 @@ impl TrainConfig {
         Ok(cfg)
     }
 
+    /// The configuration a run starts from: the defaults of its task and
+    /// algorithm, then the keys of the TOML document `file` (`(text, path)`),
+    /// then `task`/`algo` given on the command line. The task and algorithm
+    /// come from the command line if given, else from the document's `task`
+    /// and `algo` keys, else `tigerdoor-alt` and `gpo-penalty` (so the
+    /// defaults a document overrides are those of the task it names).
+    pub fn resolve(
+        file: Option<(&str, &str)>,
+        task: Option<&str>,
+        algo: Option<Algo>,
+    ) -> Result<TrainConfig, TrainError> {
+        let Some((text, path)) = file else {
+            let cfg = Self::defaults(task.unwrap_or(DEFAULT_TASK), algo.unwrap_or(DEFAULT_ALGO));
+            return Ok(cfg);
+        };
+        let err = |message: String| TrainError::Config {
+            path: path.to_owned(),
+            message,
+        };
+        let table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| err(e.to_string()))?;
+        let task = match (task, table.get("task")) {
+            (Some(t), _) => t.to_owned(),
+            (None, Some(v)) => v
+                .as_str()
+                .ok_or_else(|| err(format!("task = {v}: expected a task name (`gpo tasks`)")))?
+                .to_owned(),
+            (None, None) => DEFAULT_TASK.to_owned(),
+        };
+        let algo = match (algo, table.get("algo")) {
+            (Some(a), _) => a,
+            (None, Some(v)) => v.as_str().and_then(Algo::parse).ok_or_else(|| {
+                err(format!(
+                    "algo = {v}: not an algorithm; one of {}",
+                    Algo::ALL.map(|a| a.name()).join(", ")
+                ))
+            })?,
+            (None, None) => DEFAULT_ALGO,
+        };
+        let mut cfg = Self::with_toml(&Self::defaults(&task, algo), text, path)?;
+        cfg.task = task;
+        cfg.algo = algo;
+        cfg.validate().map_err(err)?;
+        Ok(cfg)
+    }
+
+    /// This configuration as a TOML document that [`TrainConfig::with_toml`]
+    /// reads back to `self`, every key preceded by its documentation
+    /// (`gpo config --print-default`). Optional keys that are unset are
+    /// shown commented out, with an example value.
+    pub fn to_commented_toml(&self) -> Result<String, TrainError> {
+        let err = |message: String| TrainError::Config {
+            path: "<default config>".into(),
+            message,
+        };
+        let table = toml::Table::try_from(self).map_err(|e| err(e.to_string()))?;
+        let mut out = format!(
+            "# gpo train --config FILE: the defaults for task {:?} and algorithm {:?}.\n\
+             # Every key is optional: a key left out keeps the default of the task and\n\
+             # algorithm the run uses, and an unknown key is an error that names it.\n\
+             # `gpo config --print-default --task T --algo A` prints another pair's defaults.\n",
+            self.task,
+            self.algo.name()
+        );
+        for (key, doc) in TRAIN_CONFIG_DOCS {
+            out.push('\n');
+            for line in wrap(doc, 76) {
+                out.push_str("# ");
+                out.push_str(&line);
+                out.push('\n');
+            }
+            match table.get(*key) {
+                Some(v) => out.push_str(&format!("{key} = {}\n", inline(v))),
+                None => {
+                    let example = match *key {
+                        "noise" => "0.2".to_owned(),
+                        "memory" => {
+                            let fields: Vec<&str> =
+                                MEMORY_NET_DOCS.iter().map(|(k, _)| *k).collect();
+                            debug_assert_eq!(fields, ["encoder", "gru", "head"]);
+                            "{ encoder = [64], gru = 64, head = [64] }".to_owned()
+                        }
+                        _ => "…".to_owned(),
+                    };
+                    out.push_str(&format!("# {key} = {example}    (unset)\n"));
+                }
+            }
+        }
+        Ok(out)
+    }
+
     /// Range checks that serde cannot express.
     pub fn validate(&self) -> Result<(), String> {
         let positive = [
@@ -439,6 +576,93 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("lr") || e.contains("invalid type"), "{e}");
+    }
+
+    #[test]
+    fn printed_defaults_read_back_to_the_same_config() {
+        let cases = [
+            ("tigerdoor-alt", Algo::GpoPenalty),
+            ("cartpole-hard", Algo::GpoClip),
+            ("repeat-previous-easy", Algo::Ppo),
+            ("inverted-double-pendulum-easy", Algo::AdvisorCo),
+        ];
+        for (task, algo) in cases {
+            let mut cfg = TrainConfig::defaults(task, algo);
+            let text = cfg.to_commented_toml().unwrap();
+            // Read against another pair's defaults: every key must be in the text.
+            let other = TrainConfig::defaults("tigerdoor", Algo::Ppo);
+            let back = TrainConfig::with_toml(&other, &text, "default.toml").unwrap();
+            // `noise` is unset (None) in both, and shown commented out.
+            cfg.noise = back.noise;
+            assert_eq!(back, cfg, "{task} {algo:?}:\n{text}");
+            for (key, doc) in TRAIN_CONFIG_DOCS {
+                assert!(!doc.is_empty(), "{key}");
+                assert!(
+                    text.contains(&format!("\n{key} = ")) || text.contains(&format!("# {key} = ")),
+                    "{key} missing:\n{text}"
+                );
+            }
+        }
+        let text = TrainConfig::defaults("tigerdoor", Algo::Ppo)
+            .to_commented_toml()
+            .unwrap();
+        assert!(text.contains("# Discount γ.\ngamma = 0.99\n"), "{text}");
+        assert!(
+            text.contains("# memory = { encoder = [64], gru = 64, head = [64] }"),
+            "{text}"
+        );
+        // The commented-out example is itself a valid value.
+        let uncommented = text
+            .replace(
+                "# memory = { encoder = [64], gru = 64, head = [64] }    (unset)",
+                "memory = { encoder = [64], gru = 64, head = [64] }",
+            )
+            .replace("shared = true", "shared = false");
+        let c = TrainConfig::with_toml(
+            &TrainConfig::defaults("tigerdoor", Algo::Ppo),
+            &uncommented,
+            "x.toml",
+        )
+        .unwrap();
+        assert_eq!(c.memory, Some(MemoryNet::small()));
+    }
+
+    #[test]
+    fn resolve_takes_task_and_algo_from_the_file_unless_given() {
+        let text = "task = \"cartpole-hard\"\nalgo = \"ppo\"\nlr = 0.002";
+        let c = TrainConfig::resolve(Some((text, "c.toml")), None, None).unwrap();
+        assert_eq!(
+            (c.task.as_str(), c.algo, c.lr),
+            ("cartpole-hard", Algo::Ppo, 0.002)
+        );
+        // The physics defaults of the named task, not the didactic ones.
+        assert_eq!(
+            c.num_envs,
+            TrainConfig::defaults("cartpole-hard", Algo::Ppo).num_envs
+        );
+        let c = TrainConfig::resolve(
+            Some((text, "c.toml")),
+            Some("tigerdoor"),
+            Some(Algo::GpoClip),
+        )
+        .unwrap();
+        assert_eq!(
+            (c.task.as_str(), c.algo, c.lr),
+            ("tigerdoor", Algo::GpoClip, 0.002)
+        );
+        let c = TrainConfig::resolve(None, None, None).unwrap();
+        assert_eq!((c.task.as_str(), c.algo), (DEFAULT_TASK, DEFAULT_ALGO));
+        let e = TrainConfig::resolve(Some(("algo = \"gpo-clipp\"", "c.toml")), None, None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("c.toml") && e.contains("gpo-clipp") && e.contains("gpo-clip,"),
+            "{e}"
+        );
+        let e = TrainConfig::resolve(Some(("nosie = 0.1", "c.toml")), None, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("c.toml") && e.contains("nosie"), "{e}");
     }
 
     #[test]

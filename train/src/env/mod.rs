@@ -207,6 +207,13 @@ pub fn make(task: &str, num_envs: usize, seed: u64, noise: Option<f64>) -> Optio
 
 /// The closest known task name to `name` (for "did you mean").
 pub fn suggest(name: &str) -> Option<String> {
+    let names: Vec<String> = tasks().into_iter().map(|(t, _)| t).collect();
+    closest(name, names.iter().map(String::as_str))
+}
+
+/// The candidate within edit distance 3 of `name` that is closest to it
+/// (for "did you mean" on any kind of name).
+pub fn closest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<String> {
     fn distance(a: &str, b: &str) -> usize {
         let b: Vec<char> = b.chars().collect();
         let mut prev: Vec<usize> = (0..=b.len()).collect();
@@ -223,9 +230,10 @@ pub fn suggest(name: &str) -> Option<String> {
         }
         prev[b.len()]
     }
-    tasks()
+    candidates
         .into_iter()
-        .map(|(t, _)| t)
-        .min_by_key(|t| distance(name, t))
-        .filter(|t| distance(name, t) <= 3)
+        .map(|t| (distance(name, t), t))
+        .min_by_key(|(d, _)| *d)
+        .filter(|(d, _)| *d <= 3)
+        .map(|(_, t)| t.to_owned())
 }
