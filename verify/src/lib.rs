@@ -9,7 +9,10 @@
 //!   observation box (IBP, linear bounds, the clarabel LP with a dual-rigorous
 //!   optimum, branch and bound, counterexample search), `spec.toml` and
 //!   `certificate.json`.
+//! - [`firmware`]: builds Cortex-M4F firmware, runs it in QEMU, reads its
+//!   output and its ELF (sizes, panic symbols).
 
 pub mod bounds;
+pub mod firmware;
 pub mod log;
 pub mod replay;

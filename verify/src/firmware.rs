@@ -1,0 +1,407 @@
+//! Firmware on the Cortex-M4F under QEMU, from the host: build it, run it, read what it printed, and inspect its ELF.
+//!
+//! The firmware speaks `gpo-board`'s line protocol (`fixtures/firmware/board`):
+//! `calib`, samples `<name> <obs bits> -> <action>`, `<name> reset`, `time`,
+//! `done`. QEMU runs `mps2-an386` with `-icount shift=0`, one instruction per
+//! virtual nanosecond, so SysTick counts (calibrated in the same run against
+//! a loop of known length) give instructions per inference.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use object::{Object, ObjectSection, ObjectSymbol};
+
+/// The firmware's target triple.
+pub const TARGET: &str = "thumbv7em-none-eabihf";
+
+/// The QEMU command line before `-kernel ELF`.
+pub const QEMU_ARGS: [&str; 9] = [
+    "-cpu",
+    "cortex-m4",
+    "-machine",
+    "mps2-an386",
+    "-nographic",
+    "-semihosting-config",
+    "enable=on,target=native",
+    "-icount",
+    "shift=0",
+];
+
+/// What went wrong, with what to do about it.
+#[derive(Debug, thiserror::Error)]
+pub enum FirmwareError {
+    /// The Rust target is not installed.
+    #[error("the {TARGET} target is not installed; install it with `rustup target add {TARGET}`")]
+    MissingTarget,
+    /// `qemu-system-arm` cannot be run.
+    #[error("qemu-system-arm was not found ({reason}); install it with `sudo apt-get install -y qemu-system-arm` (Debian/Ubuntu; QEMU ≥ 7.2 has mps2-an386) or `brew install qemu` (macOS)")]
+    MissingQemu {
+        /// Why it could not be started.
+        reason: String,
+    },
+    /// `cargo build` failed.
+    #[error("{}: building the firmware failed:\n{stderr}", dir.display())]
+    Build {
+        /// The firmware crate.
+        dir: PathBuf,
+        /// cargo's stderr (the end of it).
+        stderr: String,
+    },
+    /// QEMU ran but the firmware did not finish well.
+    #[error("{}: the firmware {reason}\n{output}", elf.display())]
+    Run {
+        /// The ELF.
+        elf: PathBuf,
+        /// What happened.
+        reason: String,
+        /// What it printed.
+        output: String,
+    },
+    /// The ELF could not be read.
+    #[error("{}: {reason}", path.display())]
+    Elf {
+        /// The ELF.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// Whether the standard library for [`TARGET`] is in the active toolchain's sysroot.
+pub fn target_installed() -> bool {
+    let Ok(out) = Command::new("rustc").args(["--print", "sysroot"]).output() else {
+        return false;
+    };
+    let sysroot = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+    Path::new(&sysroot)
+        .join("lib/rustlib")
+        .join(TARGET)
+        .join("lib")
+        .is_dir()
+}
+
+/// QEMU's version line, or why it cannot be run.
+pub fn qemu() -> Result<String, FirmwareError> {
+    match Command::new("qemu-system-arm").arg("--version").output() {
+        Ok(o) if o.status.success() => Ok(String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .next()
+            .unwrap_or("")
+            .to_owned()),
+        Ok(o) => Err(FirmwareError::MissingQemu {
+            reason: format!("`qemu-system-arm --version` exited with {}", o.status),
+        }),
+        Err(e) => Err(FirmwareError::MissingQemu {
+            reason: e.to_string(),
+        }),
+    }
+}
+
+/// Builds the firmware crate in `dir` (`cargo build --release`; its
+/// `.cargo/config.toml` selects the target) into `target_dir`, and returns
+/// the path of the ELF named `bin`; `extra` goes to cargo (`--locked`, `--features F`).
+pub fn build(
+    dir: &Path,
+    target_dir: &Path,
+    bin: &str,
+    extra: &[&str],
+) -> Result<PathBuf, FirmwareError> {
+    if !target_installed() {
+        return Err(FirmwareError::MissingTarget);
+    }
+    let out = Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()))
+        .args(["build", "--release"])
+        .args(extra)
+        .current_dir(dir)
+        .env("CARGO_TARGET_DIR", target_dir)
+        // Host flags (coverage, sanitizers) must not leak into the firmware.
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET")
+        .output()
+        .map_err(|e| FirmwareError::Build {
+            dir: dir.to_owned(),
+            stderr: format!("cannot run cargo: {e}"),
+        })?;
+    if !out.status.success() {
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let tail: Vec<&str> = stderr.lines().rev().take(40).collect();
+        return Err(FirmwareError::Build {
+            dir: dir.to_owned(),
+            stderr: tail.into_iter().rev().collect::<Vec<_>>().join("\n"),
+        });
+    }
+    Ok(target_dir.join(TARGET).join("release").join(bin))
+}
+
+/// Runs `elf` under QEMU until it exits (at most `timeout`) and returns its
+/// stdout; a non-zero exit or a missing `done` line is an error.
+pub fn run(elf: &Path, timeout: Duration) -> Result<String, FirmwareError> {
+    let mut child = Command::new("qemu-system-arm")
+        .args(QEMU_ARGS)
+        .arg("-kernel")
+        .arg(elf)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| FirmwareError::MissingQemu {
+            reason: e.to_string(),
+        })?;
+    let fail = |reason: String, output: String| FirmwareError::Run {
+        elf: elf.to_owned(),
+        reason,
+        output,
+    };
+    // Read stdout on a thread so a chatty firmware cannot fill the pipe and stall.
+    let mut stdout = child.stdout.take();
+    let reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        if let Some(o) = stdout.as_mut() {
+            let _ = o.read_to_string(&mut s);
+        }
+        s
+    });
+    let start = Instant::now();
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(s)) => break s,
+            Ok(None) if start.elapsed() > timeout => {
+                let _ = child.kill();
+                let _ = child.wait();
+                let output = reader.join().unwrap_or_default();
+                return Err(fail(
+                    format!("did not finish within {} s", timeout.as_secs()),
+                    output,
+                ));
+            }
+            Ok(None) => std::thread::sleep(Duration::from_millis(20)),
+            Err(e) => return Err(fail(format!("could not be waited for: {e}"), String::new())),
+        }
+    };
+    let output = reader.join().unwrap_or_default();
+    let mut stderr = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut stderr);
+    }
+    if !status.success() {
+        return Err(fail(
+            format!("exited with {status}"),
+            format!("{output}{stderr}"),
+        ));
+    }
+    if !output.lines().any(|l| l == "done") {
+        return Err(fail("stopped before printing `done`".into(), output));
+    }
+    Ok(output)
+}
+
+/// One `<name> <obs> -> <action>` record.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    /// The record's name.
+    pub name: String,
+    /// The observation.
+    pub obs: Vec<f32>,
+    /// The action: f32 values, or one discrete index as `f32`.
+    pub action: Vec<f32>,
+    /// A discrete index rather than f32 bits.
+    pub discrete: bool,
+    /// The controller was reset (a `<name> reset` record) just before.
+    pub after_reset: bool,
+}
+
+/// One `time` record.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Timing {
+    /// The record's name.
+    pub name: String,
+    /// Calls timed.
+    pub calls: f64,
+    /// SysTick ticks for the calls.
+    pub ticks: f64,
+    /// Ticks for the same number of empty calls.
+    pub empty: f64,
+}
+
+/// Everything a run printed, parsed.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Output {
+    /// `(loop instructions, ticks)`.
+    pub calib: Option<(f64, f64)>,
+    /// Samples in order.
+    pub samples: Vec<Sample>,
+    /// Timings in order.
+    pub timings: Vec<Timing>,
+}
+
+fn word_bits(w: &str) -> Option<f32> {
+    (w.len() == 8)
+        .then(|| u32::from_str_radix(w, 16).ok())
+        .flatten()
+        .map(f32::from_bits)
+}
+
+impl Output {
+    /// Parses the protocol; lines it does not know are ignored.
+    pub fn parse(text: &str) -> Output {
+        let mut out = Output::default();
+        let mut reset = std::collections::BTreeSet::new();
+        for line in text.lines() {
+            let words: Vec<&str> = line.split_whitespace().collect();
+            match words.as_slice() {
+                ["calib", i, t] => {
+                    if let (Ok(i), Ok(t)) = (i.parse(), t.parse()) {
+                        out.calib = Some((i, t));
+                    }
+                }
+                ["time", name, c, t, e] => {
+                    if let (Ok(calls), Ok(ticks), Ok(empty)) = (c.parse(), t.parse(), e.parse()) {
+                        out.timings.push(Timing {
+                            name: (*name).to_owned(),
+                            calls,
+                            ticks,
+                            empty,
+                        });
+                    }
+                }
+                [name, "reset"] => {
+                    reset.insert((*name).to_owned());
+                }
+                [name, rest @ ..] => {
+                    let Some(arrow) = rest.iter().position(|w| *w == "->") else {
+                        continue;
+                    };
+                    let (obs, action) = (&rest[..arrow], &rest[arrow + 1..]);
+                    let Some(obs) = obs.iter().map(|w| word_bits(w)).collect::<Option<Vec<_>>>()
+                    else {
+                        continue;
+                    };
+                    let (action, discrete) = match action {
+                        [one] if one.len() != 8 => match one.parse::<u32>() {
+                            Ok(i) => (vec![i as f32], true),
+                            Err(_) => continue,
+                        },
+                        words => match words.iter().map(|w| word_bits(w)).collect() {
+                            Some(a) => (a, false),
+                            None => continue,
+                        },
+                    };
+                    out.samples.push(Sample {
+                        name: (*name).to_owned(),
+                        obs,
+                        action,
+                        discrete,
+                        after_reset: reset.remove(*name),
+                    });
+                }
+                _ => {}
+            }
+        }
+        out
+    }
+
+    /// Instructions per SysTick tick, from the calibration record.
+    pub fn instructions_per_tick(&self) -> Option<f64> {
+        self.calib.filter(|c| c.1 > 0.0).map(|(i, t)| i / t)
+    }
+
+    /// Instructions per call of the timed code named `name`, net of the empty loop.
+    pub fn instructions(&self, name: &str) -> Option<f64> {
+        let per_tick = self.instructions_per_tick()?;
+        let t = self.timings.iter().find(|t| t.name == name)?;
+        Some((t.ticks - t.empty) * per_tick / t.calls)
+    }
+}
+
+/// Panic machinery that must not be linked: any of these in a symbol name
+/// means some code path of the controller (or runtime) can panic.
+pub const PANIC_SYMBOLS: [&str; 9] = [
+    "panicking",
+    "panic_bounds_check",
+    "panic_fmt",
+    "slice_index_order_fail",
+    "slice_end_index_len_fail",
+    "slice_start_index_len_fail",
+    "unwrap_failed",
+    "expect_failed",
+    "panic_const",
+];
+
+/// Section sizes and panic symbols of a firmware ELF.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ElfReport {
+    /// `.text` bytes (code, and small constants in literal pools).
+    pub text: u64,
+    /// `.rodata` bytes (weights).
+    pub rodata: u64,
+    /// `.data` bytes (initialised RAM, stored in flash too).
+    pub data: u64,
+    /// `.bss` bytes (zeroed RAM).
+    pub bss: u64,
+    /// Symbols naming panic machinery (should be empty).
+    pub panic_symbols: Vec<String>,
+}
+
+impl ElfReport {
+    /// Flash: `.text + .rodata + .data`.
+    pub fn flash(&self) -> u64 {
+        self.text + self.rodata + self.data
+    }
+
+    /// Reads `path`; an ELF without a symbol table is an error (the panic
+    /// scan would see nothing and prove nothing).
+    pub fn read(path: &Path) -> Result<ElfReport, FirmwareError> {
+        let err = |reason: String| FirmwareError::Elf {
+            path: path.to_owned(),
+            reason,
+        };
+        let data = std::fs::read(path).map_err(|e| err(e.to_string()))?;
+        let file = object::File::parse(&*data).map_err(|e| err(e.to_string()))?;
+        if file.symbols().count() < 50 {
+            return Err(err(
+                "has (almost) no symbol table; build without stripping".into()
+            ));
+        }
+        let size = |name: &str| file.section_by_name(name).map_or(0, |s| s.size());
+        Ok(ElfReport {
+            text: size(".text"),
+            rodata: size(".rodata"),
+            data: size(".data"),
+            bss: size(".bss"),
+            panic_symbols: file
+                .symbols()
+                .filter_map(|s| s.name().ok().map(str::to_owned))
+                .filter(|n| PANIC_SYMBOLS.iter().any(|p| n.contains(p)))
+                .collect(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_the_protocol() {
+        let text = "calib 200000 5000\nmlp 3f800000 c0000000 -> 3f000000\ngru reset\ngru 00000000 -> 2\ngru 3f800000 -> 1\ntime mlp 200 1000 10\nnoise\nmlp zz -> 1\ndone\n";
+        let o = Output::parse(text);
+        assert_eq!(o.calib, Some((200000.0, 5000.0)));
+        assert_eq!(o.samples.len(), 3);
+        assert_eq!(o.samples[0].obs, vec![1.0, -2.0]);
+        assert_eq!(
+            (o.samples[0].action.clone(), o.samples[0].discrete),
+            (vec![0.5], false)
+        );
+        assert!(o.samples[1].after_reset && !o.samples[2].after_reset);
+        assert_eq!(
+            (o.samples[1].action.clone(), o.samples[1].discrete),
+            (vec![2.0], true)
+        );
+        assert_eq!(o.instructions_per_tick(), Some(40.0));
+        assert_eq!(o.instructions("mlp"), Some((1000.0 - 10.0) * 40.0 / 200.0));
+        assert_eq!(o.instructions("gru"), None);
+    }
+}
