@@ -10,7 +10,7 @@ use support::gpo;
 
 const STEPS: &str = "81920"; // 80 iterations of 1024 steps
 
-fn train_args<'a>(out: &'a str) -> Vec<&'a str> {
+fn train_args(out: &str) -> Vec<&str> {
     vec![
         "train",
         "--task",
