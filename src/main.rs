@@ -25,6 +25,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Train, evaluate, export, replay, run on the Cortex-M4F and certify, on one task (start here).
+    Pipeline(commands::pipeline::PipelineArgs),
     /// Train a learner (and guider) with an algorithm of the PPO/GPO family.
     Train(commands::train::TrainArgs),
     /// Print a commented default training configuration, or check one.
@@ -47,6 +49,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Pipeline(args) => commands::pipeline::run(&args),
         Command::Train(args) => commands::train::run(&args),
         Command::Config(args) => commands::config::run(&args),
         Command::Eval(args) => commands::train::eval(&args),

@@ -37,7 +37,7 @@ pub struct ExportArgs {
     force: bool,
 }
 
-fn absolute(p: &Path) -> Result<PathBuf> {
+pub(crate) fn absolute(p: &Path) -> Result<PathBuf> {
     let p = if p.is_absolute() {
         p.to_owned()
     } else {
@@ -58,7 +58,7 @@ fn absolute(p: &Path) -> Result<PathBuf> {
 }
 
 /// `to` written relative to the directory `from` (both absolute).
-fn relative(from: &Path, to: &Path) -> PathBuf {
+pub(crate) fn relative(from: &Path, to: &Path) -> PathBuf {
     let (f, t): (Vec<_>, Vec<_>) = (from.components().collect(), to.components().collect());
     let common = f.iter().zip(&t).take_while(|(a, b)| a == b).count();
     let mut rel = PathBuf::new();

@@ -12,6 +12,7 @@ macro_rules! say {
 pub mod config;
 pub mod export;
 pub mod interrupt;
+pub mod pipeline;
 pub mod rollout;
 pub mod train;
 pub mod verify;

@@ -62,38 +62,63 @@ pub enum PolicyArg {
 pub struct RolloutArgs {
     /// Checkpoint written by `gpo train`.
     #[arg(long, value_name = "FILE")]
-    checkpoint: PathBuf,
+    pub(crate) checkpoint: PathBuf,
     /// Episodes to record.
     #[arg(long, default_value_t = 10)]
-    episodes: usize,
+    pub(crate) episodes: usize,
     /// Seed of the environment (and of `--sample`'s draws).
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    pub(crate) seed: u64,
     /// Output log.
     #[arg(long, value_name = "FILE")]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
     /// Drive the simulator with sampled actions (logged as `applied`) instead of the deployed ones.
     #[arg(long)]
-    sample: bool,
+    pub(crate) sample: bool,
     /// Which network computes the logged action.
     #[arg(long, value_enum, default_value_t = PolicyArg::Frozen)]
-    policy: PolicyArg,
+    pub(crate) policy: PolicyArg,
     /// Leave the privileged state out of the log.
     #[arg(long)]
-    no_state: bool,
+    pub(crate) no_state: bool,
     /// Message encoding.
     #[arg(long, value_enum, default_value_t = EncodingArg::Json)]
-    encoding: EncodingArg,
+    pub(crate) encoding: EncodingArg,
     /// Chunk compression.
     #[arg(long, value_enum, default_value_t = CompressionArg::Zstd)]
-    compression: CompressionArg,
+    pub(crate) compression: CompressionArg,
     /// Replace the output if it exists.
     #[arg(long)]
-    force: bool,
+    pub(crate) force: bool,
 }
 
 /// `gpo rollout`.
 pub fn run(args: &RolloutArgs) -> Result<ExitCode> {
+    let r = record(args)?;
+    say!(
+        "wrote {} steps of {} episodes to {} (learner return {:.3} mean, actions {})",
+        r.steps,
+        args.episodes,
+        args.out.display(),
+        r.mean_return,
+        r.driving
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// What [`record`] wrote.
+#[derive(Debug, Clone)]
+pub(crate) struct Recorded {
+    /// Steps logged.
+    pub steps: u64,
+    /// Mean episode return.
+    pub mean_return: f64,
+    /// How the simulator was driven.
+    pub driving: Driving,
+}
+
+/// Records the log that `args` describes.
+pub(crate) fn record(args: &RolloutArgs) -> Result<Recorded> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
@@ -227,12 +252,9 @@ pub fn run(args: &RolloutArgs) -> Result<ExitCode> {
         returns.push(ret);
     }
     let written = log.finish()?;
-    let mean = returns.iter().sum::<f64>() / returns.len() as f64;
-    say!(
-        "wrote {written} steps of {} episodes to {} (learner return {mean:.3} mean, actions {})",
-        args.episodes,
-        args.out.display(),
-        meta.driving
-    );
-    Ok(ExitCode::SUCCESS)
+    Ok(Recorded {
+        steps: written,
+        mean_return: returns.iter().sum::<f64>() / returns.len() as f64,
+        driving: meta.driving,
+    })
 }

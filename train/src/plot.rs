@@ -28,8 +28,19 @@ const COLORS: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
-/// Draws `series` into an SVG at `path`.
+/// Draws learning curves (`series` of `(env_steps, return)`) into an SVG at `path`.
 pub fn curves(path: &Path, title: &str, series: &[Series]) -> Result<()> {
+    chart(
+        path,
+        title,
+        ("environment steps", "undiscounted return"),
+        series,
+    )
+}
+
+/// Draws `series` into an SVG at `path`, with axis labels `(x, y)`; the y
+/// range covers every point and band, the x range starts at 0.
+pub fn chart(path: &Path, title: &str, axes: (&str, &str), series: &[Series]) -> Result<()> {
     let err = |e: String| TrainError::Io {
         path: path.display().to_string(),
         source: std::io::Error::other(e),
@@ -59,8 +70,8 @@ pub fn curves(path: &Path, title: &str, series: &[Series]) -> Result<()> {
         .map_err(|e| err(e.to_string()))?;
     chart
         .configure_mesh()
-        .x_desc("environment steps")
-        .y_desc("undiscounted return")
+        .x_desc(axes.0)
+        .y_desc(axes.1)
         .draw()
         .map_err(|e| err(e.to_string()))?;
     for (k, s) in series.iter().enumerate() {

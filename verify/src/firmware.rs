@@ -36,7 +36,7 @@ pub enum FirmwareError {
     #[error("the {TARGET} target is not installed; install it with `rustup target add {TARGET}`")]
     MissingTarget,
     /// `qemu-system-arm` cannot be run.
-    #[error("qemu-system-arm was not found ({reason}); install it with `sudo apt-get install -y qemu-system-arm` (Debian/Ubuntu; QEMU ≥ 7.2 has mps2-an386) or `brew install qemu` (macOS)")]
+    #[error("qemu-system-arm could not be run ({reason}); install it with `sudo apt-get install -y qemu-system-arm` (Debian/Ubuntu; QEMU ≥ 7.2 has mps2-an386) or `brew install qemu` (macOS), or set GPO_QEMU to its path")]
     MissingQemu {
         /// Why it could not be started.
         reason: String,
@@ -69,6 +69,11 @@ pub enum FirmwareError {
     },
 }
 
+/// The QEMU executable: `$GPO_QEMU` if set, else `qemu-system-arm` on the `PATH`.
+pub fn qemu_program() -> std::ffi::OsString {
+    std::env::var_os("GPO_QEMU").unwrap_or_else(|| "qemu-system-arm".into())
+}
+
 /// Whether the standard library for [`TARGET`] is in the active toolchain's sysroot.
 pub fn target_installed() -> bool {
     let Ok(out) = Command::new("rustc").args(["--print", "sysroot"]).output() else {
@@ -84,7 +89,7 @@ pub fn target_installed() -> bool {
 
 /// QEMU's version line, or why it cannot be run.
 pub fn qemu() -> Result<String, FirmwareError> {
-    match Command::new("qemu-system-arm").arg("--version").output() {
+    match Command::new(qemu_program()).arg("--version").output() {
         Ok(o) if o.status.success() => Ok(String::from_utf8_lossy(&o.stdout)
             .lines()
             .next()
@@ -139,7 +144,7 @@ pub fn build(
 /// Runs `elf` under QEMU until it exits (at most `timeout`) and returns its
 /// stdout; a non-zero exit or a missing `done` line is an error.
 pub fn run(elf: &Path, timeout: Duration) -> Result<String, FirmwareError> {
-    let mut child = Command::new("qemu-system-arm")
+    let mut child = Command::new(qemu_program())
         .args(QEMU_ARGS)
         .arg("-kernel")
         .arg(elf)

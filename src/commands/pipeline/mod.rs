@@ -1,0 +1,592 @@
+//! `gpo pipeline`: train → evaluate → export → replay → firmware → certify on one task, with a summary table and a Markdown report.
+//!
+//! Every stage uses the same library calls as its own command (`gpo train`,
+//! `export`, `rollout`, `verify replay`, `verify bounds`), and leaves the
+//! files that command would, so each can be re-run by hand on the output.
+//!
+//! Layout of `--out DIR`:
+//! ```text
+//! train/        checkpoint.json metrics.jsonl curves.svg summary.json
+//! controller/   the generated no_std crate (Cargo.toml, src/, model.json)
+//! rollout.mcap  the frozen learner acting: the bit-exact reference log
+//! replay-model.json replay-crate.json   gpo verify replay reports
+//! firmware/     Cortex-M4F firmware around the controller, its QEMU output
+//! spec.toml certificate.json            gpo verify bounds input and output
+//! report.md *.svg                       the report and its plots
+//! pipeline.json                         every figure of the summary
+//! ```
+
+mod firmware;
+mod report;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use serde::Serialize;
+
+use gpo_export::checkpoint::ActionSpace;
+use gpo_export::codegen::{self, CodegenOptions, RuntimeDep};
+use gpo_export::freeze;
+use gpo_export::report::ExportReport;
+use gpo_train::env;
+use gpo_verify::bounds::certificate::Certificate;
+use gpo_verify::bounds::{certify, spec, Status};
+use gpo_verify::log::read_log;
+use gpo_verify::replay::harness::CrateController;
+use gpo_verify::replay::{replay, Controller, InterpreterController, Tolerance};
+
+use super::export::{absolute, relative};
+use super::rollout::{self, CompressionArg, EncodingArg, PolicyArg, RolloutArgs};
+use super::train::{self, Ended, Summary};
+
+/// Marks a directory as a pipeline's output, which a later pipeline may replace.
+const MARKER: &str = ".gpo-pipeline";
+
+/// Arguments of `gpo pipeline`.
+#[derive(Debug, Args)]
+pub struct PipelineArgs {
+    /// Task (`gpo tasks`). The default is a `-hard` variant (noisy, partial
+    /// observations) that trains in about a minute on 2 cores.
+    #[arg(long, default_value = "cartpole-hard")]
+    task: String,
+    /// Algorithm (`gpo algos`).
+    #[arg(long, default_value = "gpo-clip")]
+    algo: String,
+    /// Seed of training (the rollout uses seed + 1).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Environment steps [default: the task's, `gpo config --print-default --task T`].
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Hyperparameters (TOML, as `gpo train --config`).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Output directory (a previous pipeline's output there is replaced; anything else is refused).
+    #[arg(long, value_name = "DIR", default_value = "runs/pipeline")]
+    out: PathBuf,
+    /// Episodes to record for replay and for the certified observation box.
+    #[arg(long, default_value_t = 5)]
+    episodes: usize,
+    /// Widen the logged observation range by this fraction of it on each side for the certified box.
+    #[arg(long, default_value_t = 0.1)]
+    margin: f64,
+    /// Also try to prove that each action stays this fraction of its range
+    /// away from the limits (reported, not required: a finding about saturation).
+    #[arg(long, default_value_t = 0.05, value_name = "FRACTION")]
+    saturation: f64,
+    /// Continue an interrupted pipeline's training from DIR/train, then run the rest.
+    #[arg(long)]
+    resume: bool,
+    /// Skip the Cortex-M4F stage even if the target and QEMU are installed.
+    #[arg(long)]
+    no_firmware: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// How a stage ended.
+#[derive(Debug, Clone, Serialize)]
+#[serde(rename_all = "snake_case", tag = "status", content = "detail")]
+pub enum StageStatus {
+    /// Ran and its check (if any) passed.
+    Passed,
+    /// Ran and its check failed.
+    Failed(String),
+    /// Did not run, and why (with what to do).
+    Skipped(String),
+}
+
+/// One stage's outcome and wall time.
+#[derive(Debug, Clone, Serialize)]
+pub struct Stage {
+    /// Name.
+    pub name: &'static str,
+    /// Outcome (`"status"` and, unless passed, `"detail"`).
+    #[serde(flatten)]
+    pub status: StageStatus,
+    /// Wall time (s).
+    pub seconds: f64,
+}
+
+/// One proven action range.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProvenRange {
+    /// Property name.
+    pub name: String,
+    /// Action index.
+    pub action: usize,
+    /// Limits the property states.
+    pub limits: [f32; 2],
+    /// The tightest of the methods' root bounds (IBP, linear bounds, LP).
+    pub bound: [f32; 2],
+    /// `certified by …`, `violated at …` or `unknown: …`.
+    pub status: String,
+    /// Whether the property is required (the actuator limits) or a finding.
+    pub required: bool,
+}
+
+/// Every figure the pipeline reports (`pipeline.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct PipelineResult {
+    /// Task, algorithm, seed.
+    pub task: String,
+    /// Algorithm.
+    pub algo: String,
+    /// Seed.
+    pub seed: u64,
+    /// Final evaluation.
+    pub eval: Option<Summary>,
+    /// Export report of the frozen learner.
+    pub export: Option<ExportReport>,
+    /// Rollout: episodes, steps, mean return.
+    pub rollout: Option<(usize, u64, f64)>,
+    /// Replay through model.json: passed, steps, largest |Δ|.
+    pub replay_model: Option<(bool, usize, f64)>,
+    /// Replay through the compiled crate.
+    pub replay_crate: Option<(bool, usize, f64)>,
+    /// Firmware figures.
+    pub firmware: Option<firmware::FirmwareFigures>,
+    /// Observation box certified over: low, high.
+    pub obs_box: Option<(Vec<f64>, Vec<f64>)>,
+    /// Proven ranges.
+    pub certified: Vec<ProvenRange>,
+    /// Stages in order.
+    pub stages: Vec<Stage>,
+    /// Total wall time (s).
+    pub seconds: f64,
+}
+
+impl PipelineResult {
+    fn passed(&self) -> bool {
+        !self
+            .stages
+            .iter()
+            .any(|s| matches!(s.status, StageStatus::Failed(_)))
+    }
+}
+
+/// Times one stage, prints its outcome, and records it.
+struct Stages {
+    done: Vec<Stage>,
+    total: usize,
+}
+
+impl Stages {
+    fn begin(&self, name: &str) {
+        eprintln!("==> [{}/{}] {name}", self.done.len() + 1, self.total);
+    }
+
+    fn end(&mut self, name: &'static str, start: Instant, status: StageStatus) {
+        let seconds = start.elapsed().as_secs_f64();
+        match &status {
+            StageStatus::Passed => eprintln!("    ok ({seconds:.1} s)"),
+            StageStatus::Failed(why) => eprintln!("    FAILED: {why} ({seconds:.1} s)"),
+            StageStatus::Skipped(why) => eprintln!("    skipped: {why}"),
+        }
+        self.done.push(Stage {
+            name,
+            status,
+            seconds,
+        });
+    }
+}
+
+fn max_error(r: &gpo_verify::replay::Report) -> f64 {
+    r.channels
+        .iter()
+        .map(|c| c.max_abs_error)
+        .fold(0.0, f64::max)
+}
+
+/// Prepares `out`: refuses a directory that is not a pipeline's, replaces one that is.
+fn prepare(out: &Path, resume: bool) -> Result<()> {
+    let ours = out.join(MARKER).exists();
+    if resume {
+        if !ours || !out.join("train/checkpoint.json").exists() {
+            bail!(
+                "{}: no interrupted pipeline to resume here (no {MARKER} and train/checkpoint.json)",
+                out.display()
+            );
+        }
+        return Ok(());
+    }
+    let empty = std::fs::read_dir(out).map_or(true, |mut d| d.next().is_none());
+    if !empty && !ours {
+        bail!(
+            "{}: exists and is not a gpo pipeline's output; choose another --out (nothing was changed)",
+            out.display()
+        );
+    }
+    if ours {
+        eprintln!(
+            "replacing the previous pipeline output in {}",
+            out.display()
+        );
+        std::fs::remove_dir_all(out).with_context(|| format!("removing {}", out.display()))?;
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::write(
+        out.join(MARKER),
+        "written by `gpo pipeline`; a later pipeline with this --out replaces this directory\n",
+    )
+    .with_context(|| format!("writing {}", out.join(MARKER).display()))?;
+    Ok(())
+}
+
+/// Runs `gpo pipeline`.
+pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
+    let wall = Instant::now();
+    if !(args.margin >= 0.0 && args.margin.is_finite()) {
+        bail!("--margin must be a fraction ≥ 0, got {}", args.margin);
+    }
+    if !(0.0..0.5).contains(&args.saturation) {
+        bail!("--saturation must be in [0, 0.5), got {}", args.saturation);
+    }
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let out = absolute(&args.out)?;
+    // Fail on a bad task, algorithm or config before touching the directory.
+    let mut trainer = if args.resume {
+        None
+    } else {
+        Some(train::new_trainer(
+            Some(&args.task),
+            Some(&args.algo),
+            args.config.as_deref(),
+            Some(args.seed),
+            args.steps,
+            None,
+        )?)
+    };
+    prepare(&out, args.resume)?;
+    let train_dir = out.join("train");
+    let mut trainer = match trainer.take() {
+        Some(t) => t,
+        None => train::resume_trainer(&train_dir, args.steps)?,
+    };
+    let task = trainer.cfg.task.clone();
+    let mut stages = Stages {
+        done: vec![],
+        total: 8,
+    };
+    let mut result = PipelineResult {
+        task: task.clone(),
+        algo: trainer.cfg.algo.name().into(),
+        seed: trainer.cfg.seed,
+        eval: None,
+        export: None,
+        rollout: None,
+        replay_model: None,
+        replay_crate: None,
+        firmware: None,
+        obs_box: None,
+        certified: vec![],
+        stages: vec![],
+        seconds: 0.0,
+    };
+
+    // 1. Train.
+    stages.begin(&format!(
+        "train {} on {task} for {} env steps",
+        result.algo, trainer.cfg.total_steps
+    ));
+    let t = Instant::now();
+    if train::train_loop(&mut trainer, &train_dir, !args.resume, 10, args.quiet)?
+        == Ended::Interrupted
+    {
+        eprintln!(
+            "the pipeline stopped during training; continue it with: gpo pipeline --resume --out {}",
+            out.display()
+        );
+        return Ok(ExitCode::from(130));
+    }
+    stages.end("train", t, StageStatus::Passed);
+
+    // 2. Evaluate learner and guider.
+    stages.begin("evaluate the learner and the guider");
+    let t = Instant::now();
+    let summary = train::summarize(&trainer, &train_dir)?;
+    eprintln!(
+        "    learner {} (deployed action {}), guider {}",
+        train::pm(summary.learner_return),
+        train::pm(summary.learner_return_deterministic),
+        summary.guider_return.map_or("n/a".into(), train::pm)
+    );
+    result.eval = Some(summary);
+    stages.end("evaluate", t, StageStatus::Passed);
+
+    // 3. Export.
+    stages.begin("freeze the learner and generate the no_std crate");
+    let t = Instant::now();
+    let ckpt = train_dir.join("checkpoint.json");
+    let model = freeze::freeze_file(&ckpt)?;
+    let controller_dir = out.join("controller");
+    let crate_name = format!("{task}-controller");
+    let builtin = Path::new(env!("CARGO_MANIFEST_DIR")).join("runtime_nostd");
+    let generated = codegen::generate(
+        &model,
+        &CodegenOptions {
+            crate_name: crate_name.clone(),
+            runtime: RuntimeDep::Path(
+                relative(&controller_dir, &builtin)
+                    .to_string_lossy()
+                    .into_owned(),
+            ),
+        },
+    )?;
+    codegen::write(&controller_dir, &generated, true)?;
+    eprintln!(
+        "    {}",
+        generated.report.to_string().replace('\n', "\n    ")
+    );
+    let macs = generated.report.macs;
+    result.export = Some(generated.report.clone());
+    stages.end("export", t, StageStatus::Passed);
+
+    // 4. Rollout.
+    stages.begin(&format!(
+        "record {} episodes of the frozen learner",
+        args.episodes
+    ));
+    let t = Instant::now();
+    let log_path = out.join("rollout.mcap");
+    let recorded = rollout::record(&RolloutArgs {
+        checkpoint: ckpt.clone(),
+        episodes: args.episodes,
+        seed: trainer.cfg.seed + 1,
+        out: log_path.clone(),
+        sample: false,
+        policy: PolicyArg::Frozen,
+        no_state: false,
+        encoding: EncodingArg::Json,
+        compression: CompressionArg::Zstd,
+        force: true,
+    })?;
+    result.rollout = Some((args.episodes, recorded.steps, recorded.mean_return));
+    stages.end("rollout", t, StageStatus::Passed);
+    let log = read_log(&log_path)?;
+
+    // 5–6. Replay through the model, then through the compiled crate.
+    let sha = model.sha256()?;
+    for (name, kind) in [
+        ("replay (model.json)", "model"),
+        ("compile the crate and replay", "crate"),
+    ] {
+        stages.begin(name);
+        let t = Instant::now();
+        let mut ctrl: Box<dyn Controller> = if kind == "model" {
+            Box::new(InterpreterController::new(
+                &model,
+                &controller_dir.join("model.json").display().to_string(),
+            )?)
+        } else {
+            Box::new(CrateController::build(&controller_dir)?)
+        };
+        let mut report = replay(&log.steps, Some(&sha), ctrl.as_mut(), Tolerance::Exact)?;
+        report.log = log_path.display().to_string();
+        report.tolerance_reason = "the log is a bit-exact reference".into();
+        let path = out.join(format!("replay-{kind}.json"));
+        gpo_verify::replay::Report::write(&path, &report.to_json())
+            .with_context(|| format!("writing {}", path.display()))?;
+        let figures = (report.passed, report.steps, max_error(&report));
+        let status = if report.passed {
+            StageStatus::Passed
+        } else {
+            StageStatus::Failed(format!(
+                "{} of {} steps differ; see {}",
+                report.mismatched_steps,
+                report.steps,
+                path.display()
+            ))
+        };
+        if kind == "model" {
+            result.replay_model = Some(figures);
+            stages.end("replay-model", t, status);
+        } else {
+            result.replay_crate = Some(figures);
+            stages.end("replay-crate", t, status);
+        }
+    }
+
+    // 7. Firmware.
+    stages.begin("build the Cortex-M4F firmware and run it in QEMU");
+    let t = Instant::now();
+    let status = match (args.no_firmware, firmware::available()) {
+        (true, _) => StageStatus::Skipped("--no-firmware".into()),
+        (false, Err(e)) => StageStatus::Skipped(e.to_string()),
+        (false, Ok(qemu)) => {
+            match firmware::run(
+                &out.join("firmware"),
+                &controller_dir,
+                &crate_name,
+                &log.steps,
+                macs,
+                qemu,
+            ) {
+                Ok(f) => {
+                    let status = if f.mismatches > 0 {
+                        StageStatus::Failed(format!(
+                            "{} of {} firmware actions differ from the log's bits",
+                            f.mismatches, f.compared
+                        ))
+                    } else if !f.panic_symbols.is_empty() {
+                        StageStatus::Failed(format!(
+                            "panic machinery linked: {:?}",
+                            f.panic_symbols
+                        ))
+                    } else {
+                        StageStatus::Passed
+                    };
+                    eprintln!(
+                        "    {} actions bit-identical to the host's; {:.0} instructions per act ({:.2} per MAC)",
+                        f.compared - f.mismatches.min(f.compared),
+                        f.instructions,
+                        f.instructions_per_mac
+                    );
+                    result.firmware = Some(f);
+                    status
+                }
+                Err(e) => StageStatus::Failed(format!("{e:#}")),
+            }
+        }
+    };
+    stages.end("firmware", t, status);
+
+    // 8. Certify.
+    stages.begin("derive a spec and certify the action limits");
+    let t = Instant::now();
+    let status = certify_stage(args, &out, &model, &task, &mut result)?;
+    stages.end("certify", t, status);
+
+    result.stages = stages.done;
+    result.seconds = wall.elapsed().as_secs_f64();
+    let json = serde_json::to_string_pretty(&result)? + "\n";
+    gpo_export::output::write_file(&out.join("pipeline.json"), json.as_bytes(), true)?;
+    let table = report::summary_table(&result);
+    report::write(&out, &result, &log.steps, &table)?;
+    say!("\n{table}");
+    say!(
+        "\nreport: {}\ncontroller crate: {} (add it to your firmware: docs/firmware.md)",
+        out.join("report.md").display(),
+        controller_dir.display()
+    );
+    Ok(if result.passed() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+/// Writes `spec.toml` (actuator limits from the task, the logged box plus
+/// the margin), certifies it and records the proven ranges.
+fn certify_stage(
+    args: &PipelineArgs,
+    out: &Path,
+    model: &gpo_export::model::Model,
+    task: &str,
+    result: &mut PipelineResult,
+) -> Result<StageStatus> {
+    let sim = env::make(task, 1, 0, None).with_context(|| format!("unknown task {task:?}"))?;
+    let (low, high) = match &sim.spec().action {
+        ActionSpace::Continuous { low, high } => (low.clone(), high.clone()),
+        ActionSpace::Discrete { .. } => {
+            return Ok(StageStatus::Skipped(
+                "the controller is discrete (argmax); `gpo verify bounds` certifies continuous action limits".into(),
+            ))
+        }
+    };
+    let mut spec_text = format!(
+        "# Derived by `gpo pipeline`: the actuator limits of {task}, over the range of every\n\
+         # observation in rollout.mcap widened by {:.0} % on each side.\n\
+         # Re-check: gpo verify bounds --model controller/model.json --spec spec.toml\n\
+         [options]\ntime_limit_s = 30.0\n",
+        args.margin * 100.0
+    );
+    for (i, (lo, hi)) in low.iter().zip(&high).enumerate() {
+        let (lo, hi) = (f64::from(*lo), f64::from(*hi));
+        let inset = args.saturation * (hi - lo);
+        spec_text += &format!(
+            "\n[[property]]\nname = \"action {i} within the actuator limits\"\naction = {i}\nlimits = [{lo:?}, {hi:?}]\nbox_from_log = \"rollout.mcap\"\nmargin = {:?}\n",
+            args.margin
+        );
+        if args.saturation > 0.0 {
+            spec_text += &format!(
+                "\n[[property]]\nname = \"action {i} at least {:.0} % of its range off the limits\"\naction = {i}\nlimits = [{:?}, {:?}]\nbox_from_log = \"rollout.mcap\"\nmargin = {:?}\n",
+                args.saturation * 100.0,
+                lo + inset,
+                hi - inset,
+                args.margin
+            );
+        }
+    }
+    let spec_path = out.join("spec.toml");
+    std::fs::write(&spec_path, &spec_text)
+        .with_context(|| format!("writing {}", spec_path.display()))?;
+    let spec = spec::load(&spec_path, model)?;
+    if let Some(p) = spec.properties.first() {
+        result.obs_box = Some((p.obs_low.clone(), p.obs_high.clone()));
+    }
+    let start = Instant::now();
+    let mut results = vec![];
+    let mut failed = vec![];
+    for (k, p) in spec.properties.iter().enumerate() {
+        let r = certify(model, p, &spec.options)?;
+        let b = &r.bounds;
+        let mut bound = b.ibp.action;
+        for m in [
+            b.crown.as_ref(),
+            b.lp.as_ref().and_then(|l| l.as_ref().ok()),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            bound = [bound[0].max(m.action[0]), bound[1].min(m.action[1])];
+        }
+        let required = args.saturation == 0.0 || k % 2 == 0;
+        let status = match &r.status {
+            Status::Certified { by } => format!("certified by {by}"),
+            Status::Violated { counterexample } => format!(
+                "violated: obs {:?} gives {}",
+                counterexample.obs, counterexample.action
+            ),
+            Status::Unknown { reason } => format!("unknown: {reason}"),
+        };
+        eprintln!(
+            "    {}: {status}; proven range [{:.4}, {:.4}]",
+            p.name, bound[0], bound[1]
+        );
+        if required && !matches!(r.status, Status::Certified { .. }) {
+            failed.push(format!("{}: {status}", p.name));
+        }
+        result.certified.push(ProvenRange {
+            name: p.name.clone(),
+            action: p.action,
+            limits: [p.low, p.high],
+            bound,
+            status,
+            required,
+        });
+        results.push(r);
+    }
+    let cert = Certificate::new(
+        model.sha256()?,
+        "controller/model.json".into(),
+        "spec.toml".into(),
+        spec.options,
+        results,
+        start.elapsed().as_secs_f64(),
+    );
+    let cert_path = out.join("certificate.json");
+    gpo_verify::replay::Report::write(&cert_path, &cert.to_json())
+        .with_context(|| format!("writing {}", cert_path.display()))?;
+    Ok(if failed.is_empty() {
+        StageStatus::Passed
+    } else {
+        StageStatus::Failed(failed.join("; "))
+    })
+}

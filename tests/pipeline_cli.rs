@@ -1,0 +1,279 @@
+//! `gpo pipeline` runs every stage to the end on a small budget, leaves the files it names, and guards its output directory.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod support;
+
+use std::process::Command;
+
+use serde_json::Value;
+use support::gpo;
+
+fn stage<'a>(result: &'a Value, name: &str) -> &'a Value {
+    result["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == name)
+        .unwrap_or_else(|| panic!("no stage {name}"))
+}
+
+fn status(result: &Value, name: &str) -> String {
+    stage(result, name)["status"].as_str().unwrap().to_owned()
+}
+
+#[test]
+fn continuous_pipeline_runs_every_stage_and_reports() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p");
+    let (code, stdout, err) = gpo(&[
+        "pipeline",
+        "--steps",
+        "20000",
+        "--episodes",
+        "2",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{err}");
+    for f in [
+        "train/checkpoint.json",
+        "train/summary.json",
+        "controller/Cargo.toml",
+        "controller/model.json",
+        "rollout.mcap",
+        "replay-model.json",
+        "replay-crate.json",
+        "spec.toml",
+        "certificate.json",
+        "report.md",
+        "learning.svg",
+        "kl.svg",
+        "alpha.svg",
+        "actions.svg",
+        "pipeline.json",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let result: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap();
+    for s in [
+        "train",
+        "evaluate",
+        "export",
+        "rollout",
+        "replay-model",
+        "replay-crate",
+        "certify",
+    ] {
+        assert_eq!(status(&result, s), "passed", "{s}: {}", stage(&result, s));
+    }
+    // Firmware: run where the target and QEMU are (CI installs both), else skipped saying how to get them.
+    if gpo_verify::firmware::target_installed() && gpo_verify::firmware::qemu().is_ok() {
+        assert_eq!(
+            status(&result, "firmware"),
+            "passed",
+            "{}",
+            stage(&result, "firmware")
+        );
+        let f = &result["firmware"];
+        assert_eq!(f["mismatches"], 0);
+        assert!(f["compared"].as_u64().unwrap() >= 32, "{f}");
+        assert!(f["instructions_per_mac"].as_f64().unwrap() > 1.0, "{f}");
+        assert!(
+            std::fs::read_to_string(out.join("firmware/qemu-output.txt"))
+                .unwrap()
+                .contains("done")
+        );
+    } else {
+        let detail = stage(&result, "firmware")["detail"]
+            .as_str()
+            .unwrap()
+            .to_owned();
+        assert!(
+            detail.contains("rustup target add") || detail.contains("apt-get install"),
+            "{detail}"
+        );
+    }
+    // The replay is bit-exact through both controllers.
+    assert_eq!(result["replay_model"][0], true);
+    assert_eq!(result["replay_crate"][2], 0.0);
+    // The actuator limits are certified; the spec says where its box came from.
+    let spec = std::fs::read_to_string(out.join("spec.toml")).unwrap();
+    assert!(
+        spec.contains("box_from_log = \"rollout.mcap\"") && spec.contains("limits = [-1.0, 1.0]"),
+        "{spec}"
+    );
+    let required: Vec<&Value> = result["certified"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c["required"] == true)
+        .collect();
+    assert_eq!(required.len(), 1);
+    assert!(
+        required[0]["status"]
+            .as_str()
+            .unwrap()
+            .starts_with("certified"),
+        "{:?}",
+        required[0]
+    );
+    // The printed table and the report carry the same summary.
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for needle in [
+        "learner return",
+        "guider return",
+        "replay through the compiled crate",
+        "proven range",
+        "| stage | status | seconds |",
+    ] {
+        assert!(
+            stdout.contains(needle) && report.contains(needle),
+            "{needle}:\n{stdout}"
+        );
+    }
+    assert!(report.contains("![actions](actions.svg)"));
+    let actions = std::fs::read_to_string(out.join("actions.svg")).unwrap();
+    assert!(actions.contains("proven high, action 0") && actions.contains("limit low, action 0"));
+    // The files it leaves re-check by hand with the commands the report names.
+    let (code, _, err) = gpo(&[
+        "verify",
+        "bounds",
+        "--model",
+        out.join("controller/model.json").to_str().unwrap(),
+        "--spec",
+        out.join("spec.toml").to_str().unwrap(),
+        "--methods",
+        "ibp",
+    ]);
+    assert!(code == 0 || code == 1, "{err}");
+
+    // A second pipeline into the same directory replaces the first's output …
+    let (code, _, err) = gpo(&[
+        "pipeline",
+        "--steps",
+        "2048",
+        "--episodes",
+        "1",
+        "--quiet",
+        "--no-firmware",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains("replacing the previous pipeline output"),
+        "{err}"
+    );
+    let result: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap();
+    assert_eq!(stage(&result, "firmware")["detail"], "--no-firmware");
+    assert!(!out.join("firmware").exists());
+}
+
+#[test]
+fn pipeline_refuses_a_directory_that_is_not_its_own() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("notes.txt"), "mine").unwrap();
+    let (code, _, err) = gpo(&[
+        "pipeline",
+        "--steps",
+        "2048",
+        "--quiet",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("not a gpo pipeline's output") && err.contains("nothing was changed"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("notes.txt")).unwrap(),
+        "mine"
+    );
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    // Bad input fails before the directory is touched.
+    let fresh = dir.path().join("fresh");
+    let (code, _, err) = gpo(&[
+        "pipeline",
+        "--task",
+        "cartpole-hrad",
+        "--out",
+        fresh.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(err.contains("cartpole-hard"), "{err}");
+    assert!(!fresh.exists());
+    let (code, _, err) = gpo(&["pipeline", "--resume", "--out", fresh.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(err.contains("no interrupted pipeline"), "{err}");
+}
+
+#[test]
+fn discrete_memory_pipeline_runs_firmware_and_explains_the_skipped_certificate() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p");
+    let (code, stdout, err) = gpo(&[
+        "pipeline",
+        "--task",
+        "repeat-previous-easy",
+        "--steps",
+        "4096",
+        "--episodes",
+        "2",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{err}");
+    let result: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap();
+    assert_eq!(status(&result, "replay-crate"), "passed");
+    let certify = stage(&result, "certify");
+    assert_eq!(certify["status"], "skipped");
+    assert!(
+        certify["detail"].as_str().unwrap().contains("discrete"),
+        "{certify}"
+    );
+    if gpo_verify::firmware::target_installed() && gpo_verify::firmware::qemu().is_ok() {
+        // A GRU controller with resets at episode starts, discrete actions, on the M4F.
+        assert_eq!(
+            status(&result, "firmware"),
+            "passed",
+            "{}",
+            stage(&result, "firmware")
+        );
+        let qemu = std::fs::read_to_string(out.join("firmware/qemu-output.txt")).unwrap();
+        assert!(qemu.contains("act reset"), "{qemu}");
+    }
+}
+
+#[test]
+fn missing_qemu_skips_the_firmware_stage_with_the_install_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p");
+    let o = Command::new(env!("CARGO_BIN_EXE_gpo"))
+        .args([
+            "pipeline",
+            "--steps",
+            "2048",
+            "--episodes",
+            "1",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("GPO_QEMU", dir.path().join("no-such-qemu"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("apt-get install -y qemu-system-arm")
+            || err.contains("rustup target add thumbv7em-none-eabihf"),
+        "{err}"
+    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("skipped: "));
+}
