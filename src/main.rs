@@ -40,6 +40,10 @@ enum Command {
     /// Check an exported controller: replay logs through it, certify its action limits.
     #[command(subcommand)]
     Verify(commands::verify::VerifyCommand),
+    /// Expand a grid of tasks × algorithms × seeds into jobs for GNU parallel and a Slurm array.
+    Sweep(commands::sweep::SweepArgs),
+    /// Merge finished runs into results tables and plots; list the unfinished ones.
+    Report(commands::report::ReportArgs),
     /// List the tasks.
     Tasks,
     /// List the algorithms.
@@ -56,6 +60,8 @@ fn main() -> ExitCode {
         Command::Rollout(args) => commands::rollout::run(&args),
         Command::Export(args) => commands::export::run(&args),
         Command::Verify(cmd) => commands::verify::run(&cmd),
+        Command::Sweep(args) => commands::sweep::run(&args),
+        Command::Report(args) => commands::report::run(&args),
         Command::Tasks => commands::train::tasks(),
         Command::Algos => commands::train::algos(),
     };

@@ -13,6 +13,8 @@ pub mod config;
 pub mod export;
 pub mod interrupt;
 pub mod pipeline;
+pub mod report;
 pub mod rollout;
+pub mod sweep;
 pub mod train;
 pub mod verify;

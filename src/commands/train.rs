@@ -50,8 +50,13 @@ pub struct TrainArgs {
     #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "task", "algo", "seed", "noise", "config", "force"])]
     resume: Option<PathBuf>,
     /// Start a new run even if DIR holds one (its checkpoint and metrics are replaced).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "continue_run")]
     force: bool,
+    /// For job scripts: if DIR holds this same run, finish it (resume) or, if
+    /// finished, do nothing; otherwise start it. A run with another
+    /// configuration in DIR is an error.
+    #[arg(long = "continue", id = "continue_run")]
+    continue_run: bool,
     /// Write the checkpoint every N iterations (and always at the end, and on Ctrl-C).
     #[arg(long, default_value_t = 10, value_name = "N")]
     checkpoint_every: u64,
@@ -339,24 +344,76 @@ pub(crate) fn pm(v: [f64; 2]) -> String {
     format!("{:.3} ± {:.3}", v[0], v[1])
 }
 
+/// The first keys in which two configurations differ, as `key: a ≠ b`.
+fn config_difference(a: &TrainConfig, b: &TrainConfig) -> String {
+    let (Ok(ta), Ok(tb)) = (toml::Table::try_from(a), toml::Table::try_from(b)) else {
+        return "unreadable".into();
+    };
+    let keys: std::collections::BTreeSet<&String> = ta.keys().chain(tb.keys()).collect();
+    let diffs: Vec<String> = keys
+        .into_iter()
+        .filter(|k| ta.get(*k) != tb.get(*k))
+        .take(3)
+        .map(|k| {
+            let show = |t: &toml::Table| t.get(k).map_or("unset".into(), |v| v.to_string());
+            format!("{k}: {} ≠ {}", show(&ta), show(&tb))
+        })
+        .collect();
+    diffs.join(", ")
+}
+
 /// Runs `gpo train`.
 pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     let (mut trainer, dir, fresh) = match (&args.resume, &args.out) {
         (Some(dir), _) => (resume_trainer(dir, args.steps)?, dir.clone(), false),
         (None, Some(dir)) => {
             let ckpt_path = dir.join("checkpoint.json");
-            if ckpt_path.exists() && !args.force {
-                bail!("{}: a run already exists here; continue it with `gpo train --resume {}`, choose another --out, or pass --force to start over", ckpt_path.display(), dir.display());
+            if ckpt_path.exists() && args.continue_run {
+                let wanted = new_trainer(
+                    args.task.as_deref(),
+                    args.algo.as_deref(),
+                    args.config.as_deref(),
+                    args.seed,
+                    args.steps,
+                    args.noise,
+                )?
+                .cfg;
+                let t = resume_trainer(dir, None)?;
+                if t.cfg != wanted {
+                    bail!(
+                        "{}: holds a run with another configuration ({}); choose another --out, or --force to replace it",
+                        ckpt_path.display(),
+                        config_difference(&t.cfg, &wanted)
+                    );
+                }
+                if t.done() && dir.join(SUMMARY).exists() {
+                    say!(
+                        "{}: already finished ({} env steps)",
+                        dir.display(),
+                        t.env_steps()
+                    );
+                    return Ok(ExitCode::SUCCESS);
+                }
+                eprintln!(
+                    "continuing {} from iteration {}",
+                    dir.display(),
+                    t.iteration
+                );
+                (t, dir.clone(), false)
+            } else {
+                if ckpt_path.exists() && !args.force {
+                    bail!("{}: a run already exists here; continue it with `gpo train --resume {}`, choose another --out, or pass --force to start over", ckpt_path.display(), dir.display());
+                }
+                let t = new_trainer(
+                    args.task.as_deref(),
+                    args.algo.as_deref(),
+                    args.config.as_deref(),
+                    args.seed,
+                    args.steps,
+                    args.noise,
+                )?;
+                (t, dir.clone(), true)
             }
-            let t = new_trainer(
-                args.task.as_deref(),
-                args.algo.as_deref(),
-                args.config.as_deref(),
-                args.seed,
-                args.steps,
-                args.noise,
-            )?;
-            (t, dir.clone(), true)
         }
         (None, None) => bail!("give --out DIR for a new run or --resume DIR to continue one"),
     };
