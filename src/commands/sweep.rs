@@ -37,7 +37,7 @@ use super::train::parse_algo;
 /// Arguments of `gpo sweep`.
 #[derive(Debug, Args)]
 pub struct SweepArgs {
-    /// The grid (TOML; see `gpo help sweep` for the keys).
+    /// The grid (TOML; `gpo sweep --help` shows its keys).
     #[arg(long, value_name = "FILE")]
     grid: PathBuf,
     /// The command that runs gpo on the machines that run the jobs [default: this executable].
