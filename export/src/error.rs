@@ -78,7 +78,7 @@ pub enum ExportError {
         got: String,
     },
     /// The document's version is not one this build reads.
-    #[error("{}: {format} version {version} is not supported (this build reads version {supported}); upgrade gpo or re-export", path.display())]
+    #[error("{}: {format} version {version} is not supported (this build reads version {supported}); {}", path.display(), version_advice(*version, *supported))]
     UnsupportedVersion {
         /// The file.
         path: PathBuf,
@@ -137,5 +137,14 @@ impl ExportError {
             path: path.into(),
             source,
         }
+    }
+}
+
+/// What to do about a document of another version.
+fn version_advice(version: u64, supported: u64) -> &'static str {
+    if version > supported {
+        "it was written by a newer gpo: update this one (`git pull && cargo build --release`, or install the newer release) to read it"
+    } else {
+        "it was written by an older gpo: re-train, or re-export, with this version (or read it with the gpo that wrote it)"
     }
 }

@@ -199,8 +199,9 @@ pub fn load(path: &Path, model: &Model) -> Result<Spec, SpecError> {
                 return Err(err(
                     &f(name),
                     format!(
-                        "has {} entries, the model observes {}",
+                        "has {} entries, but the model observes {} values: give one bound per observation, in the model's order (model.json `obs_dim` = {}), or take the box from a log with box_from_log = \"run.mcap\"",
                         v.len(),
+                        model.obs_dim,
                         model.obs_dim
                     ),
                 ));
