@@ -351,6 +351,19 @@ impl TrainConfig {
     /// come from the command line if given, else from the document's `task`
     /// and `algo` keys, else `tigerdoor-alt` and `gpo-penalty` (so the
     /// defaults a document overrides are those of the task it names).
+    ///
+    /// ```
+    /// use gpo_train::algo::Algo;
+    /// use gpo_train::config::TrainConfig;
+    /// let text = "task = \"cartpole-hard\"\nlr = 1e-4\n";
+    /// let cfg = TrainConfig::resolve(Some((text, "my.toml")), None, Some(Algo::Ppo)).unwrap();
+    /// assert_eq!((cfg.task.as_str(), cfg.algo, cfg.lr), ("cartpole-hard", Algo::Ppo, 1e-4));
+    /// // Everything else is cartpole-hard's default, printable as a commented file.
+    /// assert_eq!(cfg.num_envs, TrainConfig::defaults("cartpole-hard", Algo::Ppo).num_envs);
+    /// assert!(cfg.to_commented_toml().unwrap().contains("# Discount γ.\ngamma = 0.99\n"));
+    /// let typo = TrainConfig::resolve(Some(("lr_rate = 1.0", "my.toml")), None, None);
+    /// assert!(typo.unwrap_err().to_string().contains("lr_rate"));
+    /// ```
     pub fn resolve(
         file: Option<(&str, &str)>,
         task: Option<&str>,

@@ -3,6 +3,39 @@
 //! A checkpoint embeds [`gpo_export::checkpoint::PolicySection`] verbatim
 //! under `"policy"` beside the training state, so `gpo export` reads exactly
 //! what training wrote.
+//!
+//! - [`config`]: every hyperparameter, per-task defaults, TOML overrides.
+//! - [`trainer`]: the training loop ([`trainer::Trainer`]), checkpoints ([`checkpoint`]).
+//! - [`algo`]: PPO, PPO-asym, the GPO variants, ADVISOR-co, A2D; [`env`]: the tasks.
+//! - [`eval`]: returns of learner and guider; [`plot`]: SVG curves.
+//!
+//! A short run that trains, checkpoints, resumes bit-exactly and evaluates:
+//!
+//! ```
+//! # fn main() -> gpo_train::Result<()> {
+//! use gpo_train::algo::{Algo, Role};
+//! use gpo_train::config::TrainConfig;
+//! use gpo_train::eval::evaluate;
+//! use gpo_train::trainer::Trainer;
+//!
+//! let mut cfg = TrainConfig::defaults("tigerdoor", Algo::GpoClip);
+//! cfg.total_steps = 2 * cfg.batch() as u64; // two iterations
+//! let mut trainer = Trainer::new(cfg)?;
+//! let first = trainer.step();
+//! assert_eq!(first.env_steps as usize, trainer.cfg.batch());
+//!
+//! // A checkpoint taken between iterations resumes bit for bit.
+//! let mut resumed = Trainer::resume(trainer.checkpoint(), "in memory")?;
+//! trainer.step();
+//! resumed.step();
+//! assert!(trainer.done() && resumed.done());
+//! assert_eq!(trainer.checkpoint().to_bytes()?, resumed.checkpoint().to_bytes()?);
+//!
+//! let learner = evaluate(&trainer.agent, trainer.cfg.task_ref(), Role::Learner, 10, 0, true)
+//!     .expect("gpo-clip has a learner");
+//! assert!(learner.mean.is_finite());
+//! # Ok(()) }
+//! ```
 
 pub mod agent;
 pub mod algo;

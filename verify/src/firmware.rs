@@ -251,6 +251,16 @@ fn word_bits(w: &str) -> Option<f32> {
 
 impl Output {
     /// Parses the protocol; lines it does not know are ignored.
+    ///
+    /// ```
+    /// use gpo_verify::firmware::Output;
+    /// let text = "calib 200000 5000\nact 3f800000 -> bf000000\ntime act 200 4000 40\ndone\n";
+    /// let out = Output::parse(text);
+    /// assert_eq!(out.samples[0].obs, [1.0]);
+    /// assert_eq!(out.samples[0].action, [-0.5]);
+    /// // 40 instructions per tick; (4000 − 40) ticks over 200 calls.
+    /// assert_eq!(out.instructions("act"), Some(792.0));
+    /// ```
     pub fn parse(text: &str) -> Output {
         let mut out = Output::default();
         let mut reset = std::collections::BTreeSet::new();
