@@ -1,42 +1,12 @@
-//! The errors a new user meets first say what to do: typos get the closest name, files of another version say which gpo to use, a spec's box of the wrong length says what the model wants, missing tools say how to install them.
+//! The errors a new user meets first say what to do: files of another version say which gpo to use, a spec's box of the wrong length says what the model wants, missing tools say how to install them.
+//!
+//! Typos in task and algorithm names (the closest name is suggested) and
+//! unknown config keys are tested with the rest of `gpo train` in `train_cli.rs`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod support;
 
 use support::{fixture, gpo};
-
-#[test]
-fn typos_in_task_algorithm_and_config_keys_suggest_or_name() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
-    let (code, _, err) = gpo(&[
-        "train",
-        "--task",
-        "cartpol-hard",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 2);
-    assert!(err.contains("did you mean \"cartpole-hard\""), "{err}");
-    let (code, _, err) = gpo(&["train", "--algo", "gpo-clp", "--out", out.to_str().unwrap()]);
-    assert_eq!(code, 2);
-    assert!(err.contains("did you mean \"gpo-clip\""), "{err}");
-    let cfg = dir.path().join("c.toml");
-    std::fs::write(&cfg, "learning_rate = 0.001\n").unwrap();
-    let (code, _, err) = gpo(&[
-        "train",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 2);
-    assert!(
-        err.contains("c.toml") && err.contains("learning_rate"),
-        "{err}"
-    );
-    assert!(!out.exists(), "nothing is written for bad input");
-}
 
 #[test]
 fn a_checkpoint_from_a_newer_gpo_says_to_update() {

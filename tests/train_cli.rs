@@ -177,7 +177,10 @@ fn bad_input_exits_2_and_names_it() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(code, 2);
-    assert!(err.contains("gpo-clipp"), "{err}");
+    assert!(
+        err.contains("gpo-clipp") && err.contains("did you mean \"gpo-clip\""),
+        "{err}"
+    );
     let cfg = t.path().join("c.toml");
     std::fs::write(&cfg, "learning_rate = 0.1\n").unwrap();
     let (code, _, err) = gpo(&[

@@ -364,56 +364,49 @@ fn config_difference(a: &TrainConfig, b: &TrainConfig) -> String {
 
 /// Runs `gpo train`.
 pub fn run(args: &TrainArgs) -> Result<ExitCode> {
+    let build = || {
+        new_trainer(
+            args.task.as_deref(),
+            args.algo.as_deref(),
+            args.config.as_deref(),
+            args.seed,
+            args.steps,
+            args.noise,
+        )
+    };
     let (mut trainer, dir, fresh) = match (&args.resume, &args.out) {
         (Some(dir), _) => (resume_trainer(dir, args.steps)?, dir.clone(), false),
+        (None, Some(dir)) if args.continue_run && dir.join("checkpoint.json").exists() => {
+            let wanted = build()?.cfg;
+            let t = resume_trainer(dir, None)?;
+            if t.cfg != wanted {
+                bail!(
+                    "{}: holds a run with another configuration ({}); choose another --out, or --force to replace it",
+                    dir.join("checkpoint.json").display(),
+                    config_difference(&t.cfg, &wanted)
+                );
+            }
+            if t.done() && dir.join(SUMMARY).exists() {
+                say!(
+                    "{}: already finished ({} env steps)",
+                    dir.display(),
+                    t.env_steps()
+                );
+                return Ok(ExitCode::SUCCESS);
+            }
+            eprintln!(
+                "continuing {} from iteration {}",
+                dir.display(),
+                t.iteration
+            );
+            (t, dir.clone(), false)
+        }
         (None, Some(dir)) => {
             let ckpt_path = dir.join("checkpoint.json");
-            if ckpt_path.exists() && args.continue_run {
-                let wanted = new_trainer(
-                    args.task.as_deref(),
-                    args.algo.as_deref(),
-                    args.config.as_deref(),
-                    args.seed,
-                    args.steps,
-                    args.noise,
-                )?
-                .cfg;
-                let t = resume_trainer(dir, None)?;
-                if t.cfg != wanted {
-                    bail!(
-                        "{}: holds a run with another configuration ({}); choose another --out, or --force to replace it",
-                        ckpt_path.display(),
-                        config_difference(&t.cfg, &wanted)
-                    );
-                }
-                if t.done() && dir.join(SUMMARY).exists() {
-                    say!(
-                        "{}: already finished ({} env steps)",
-                        dir.display(),
-                        t.env_steps()
-                    );
-                    return Ok(ExitCode::SUCCESS);
-                }
-                eprintln!(
-                    "continuing {} from iteration {}",
-                    dir.display(),
-                    t.iteration
-                );
-                (t, dir.clone(), false)
-            } else {
-                if ckpt_path.exists() && !args.force {
-                    bail!("{}: a run already exists here; continue it with `gpo train --resume {}`, choose another --out, or pass --force to start over", ckpt_path.display(), dir.display());
-                }
-                let t = new_trainer(
-                    args.task.as_deref(),
-                    args.algo.as_deref(),
-                    args.config.as_deref(),
-                    args.seed,
-                    args.steps,
-                    args.noise,
-                )?;
-                (t, dir.clone(), true)
+            if ckpt_path.exists() && !args.force {
+                bail!("{}: a run already exists here; continue it with `gpo train --resume {}`, choose another --out, or pass --force to start over", ckpt_path.display(), dir.display());
             }
+            (build()?, dir.clone(), true)
         }
         (None, None) => bail!("give --out DIR for a new run or --resume DIR to continue one"),
     };

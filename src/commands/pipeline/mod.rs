@@ -144,6 +144,8 @@ pub struct PipelineResult {
     pub export: Option<ExportReport>,
     /// Rollout: episodes, steps, mean return.
     pub rollout: Option<(usize, u64, f64)>,
+    /// The task's episode length limit.
+    pub max_episode_steps: usize,
     /// Replay through model.json: passed, steps, largest |Δ|.
     pub replay_model: Option<(bool, usize, f64)>,
     /// Replay through the compiled crate.
@@ -281,6 +283,7 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
         eval: None,
         export: None,
         rollout: None,
+        max_episode_steps: trainer.spec.max_steps,
         replay_model: None,
         replay_crate: None,
         firmware: None,

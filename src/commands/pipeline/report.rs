@@ -82,13 +82,21 @@ pub fn summary_table(r: &PipelineResult) -> String {
     if let Some((episodes, steps, ret)) = r.rollout {
         rows.push((
             "rollout (deployed actions)".into(),
-            format!("{episodes} episodes, {steps} steps, mean return {ret:.3}"),
+            format!(
+                "{episodes} episodes, {steps} steps (an episode lasts at most {}), mean return {ret:.3}",
+                r.max_episode_steps
+            ),
         ));
     }
     let replay = |x: Option<(bool, usize, f64)>| {
         x.map_or("—".into(), |(ok, n, e)| {
+            let e = if e == 0.0 {
+                "0".into()
+            } else {
+                format!("{e:.2e}")
+            };
             format!(
-                "{} over {n} steps, max |Δ| {e:e}",
+                "{} over {n} steps, largest error {e}",
                 if ok { "bit-exact" } else { "FAILED" }
             )
         })
