@@ -277,3 +277,130 @@ fn missing_qemu_skips_the_firmware_stage_with_the_install_command() {
     );
     assert!(String::from_utf8_lossy(&o.stdout).contains("skipped: "));
 }
+
+#[test]
+fn an_interrupted_pipeline_resumes_where_training_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gpo"))
+        .args([
+            "pipeline",
+            "--steps",
+            "61440",
+            "--episodes",
+            "1",
+            "--quiet",
+            "--no-firmware",
+            "--out",
+        ])
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let metrics = out.join("train/metrics.jsonl");
+    let start = std::time::Instant::now();
+    while std::fs::read_to_string(&metrics).map_or(0, |s| s.lines().count()) < 2 {
+        assert!(start.elapsed().as_secs() < 120, "no progress");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the pipeline ended before it was interrupted"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    let hint = format!("gpo pipeline --resume --out {}", out.display());
+    assert!(
+        err.contains(&hint) && !err.contains("gpo train --resume"),
+        "{err}"
+    );
+    assert!(!out.join("pipeline.json").exists());
+    let stopped = gpo_train::checkpoint::Checkpoint::load(&out.join("train/checkpoint.json"))
+        .unwrap()
+        .state
+        .iteration;
+
+    let (code, _, err) = gpo(&[
+        "pipeline",
+        "--resume",
+        "--quiet",
+        "--no-firmware",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(!err.contains("replacing"), "{err}");
+    let result: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap();
+    let steps = result["eval"]["env_steps"].as_u64().unwrap();
+    assert!(steps >= 61_440, "{steps}");
+    let iterations: Vec<u64> = std::fs::read_to_string(&metrics)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<Value>(l).unwrap()["iteration"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    assert!(
+        stopped >= 2 && iterations == (1..=iterations.len() as u64).collect::<Vec<_>>(),
+        "{stopped} {iterations:?}"
+    );
+}
+
+#[test]
+fn a_config_file_names_the_pipelines_task_unless_the_command_line_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("c.toml");
+    std::fs::write(&cfg, "task = \"tigerdoor\"\ntotal_steps = 2048\n").unwrap();
+    let out = dir.path().join("p");
+    let (code, _, err) = gpo(&[
+        "pipeline",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--quiet",
+        "--no-firmware",
+        "--episodes",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let result: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap();
+    assert_eq!(
+        (result["task"].as_str(), result["algo"].as_str()),
+        (Some("tigerdoor"), Some("gpo-clip"))
+    );
+    assert_eq!(result["eval"]["env_steps"], 2048);
+    let (code, _, err) = gpo(&[
+        "pipeline",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--task",
+        "tigerdoor-alt",
+        "--algo",
+        "ppo",
+        "--quiet",
+        "--no-firmware",
+        "--episodes",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let result: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap();
+    assert_eq!(
+        (result["task"].as_str(), result["algo"].as_str()),
+        (Some("tigerdoor-alt"), Some("ppo"))
+    );
+}

@@ -166,12 +166,14 @@ pub(crate) enum Ended {
 /// Trains until done or interrupted, writing `dir/metrics.jsonl` (appended
 /// on resume, started afresh otherwise), checkpoints and `curves.svg`, with
 /// a progress bar (iterations, rate, ETA, latest returns) unless `quiet`.
+/// On an interrupt it says that `resume` (a command line) continues the work.
 pub(crate) fn train_loop(
     trainer: &mut Trainer,
     dir: &Path,
     fresh: bool,
     checkpoint_every: u64,
     quiet: bool,
+    resume: &str,
 ) -> Result<Ended> {
     let ckpt_path = dir.join("checkpoint.json");
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -264,12 +266,11 @@ pub(crate) fn train_loop(
     if ended == Ended::Interrupted {
         eprintln!(
             "interrupted after iteration {} of {} ({} env steps); checkpoint written to {}\n\
-             resume bit-exactly with: gpo train --resume {}",
+             resume bit-exactly with: {resume}",
             trainer.iteration,
             total,
             trainer.env_steps(),
             ckpt_path.display(),
-            dir.display()
         );
     }
     Ok(ended)
@@ -410,8 +411,15 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         }
         (None, None) => bail!("give --out DIR for a new run or --resume DIR to continue one"),
     };
-    if train_loop(&mut trainer, &dir, fresh, args.checkpoint_every, args.quiet)?
-        == Ended::Interrupted
+    let resume = format!("gpo train --resume {}", dir.display());
+    if train_loop(
+        &mut trainer,
+        &dir,
+        fresh,
+        args.checkpoint_every,
+        args.quiet,
+        &resume,
+    )? == Ended::Interrupted
     {
         return Ok(ExitCode::from(130));
     }

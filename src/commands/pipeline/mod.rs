@@ -42,19 +42,24 @@ use super::export::{absolute, relative};
 use super::rollout::{self, CompressionArg, EncodingArg, PolicyArg, RolloutArgs};
 use super::train::{self, Ended, Summary};
 
+/// The pipeline's task when neither `--task` nor the config names one.
+const DEFAULT_TASK: &str = "cartpole-hard";
+/// The pipeline's algorithm when neither `--algo` nor the config names one.
+const DEFAULT_ALGO: &str = "gpo-clip";
+
 /// Marks a directory as a pipeline's output, which a later pipeline may replace.
 const MARKER: &str = ".gpo-pipeline";
 
 /// Arguments of `gpo pipeline`.
 #[derive(Debug, Args)]
 pub struct PipelineArgs {
-    /// Task (`gpo tasks`). The default is a `-hard` variant (noisy, partial
-    /// observations) that trains in about a minute on 2 cores.
-    #[arg(long, default_value = "cartpole-hard")]
-    task: String,
-    /// Algorithm (`gpo algos`).
-    #[arg(long, default_value = "gpo-clip")]
-    algo: String,
+    /// Task (`gpo tasks`) [default: the config's `task`, else cartpole-hard: a
+    /// `-hard` variant (noisy, partial observations) that trains in seconds on 2 cores].
+    #[arg(long)]
+    task: Option<String>,
+    /// Algorithm (`gpo algos`) [default: the config's `algo`, else gpo-clip].
+    #[arg(long)]
+    algo: Option<String>,
     /// Seed of training (the rollout uses seed + 1).
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -256,9 +261,32 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
     let mut trainer = if args.resume {
         None
     } else {
+        // The pipeline's own defaults apply only where neither the command
+        // line nor the config file names a task or algorithm.
+        let named = |key: &str| -> Result<bool> {
+            let Some(path) = &args.config else {
+                return Ok(false);
+            };
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            let table: toml::Table = text
+                .parse()
+                .map_err(|e: toml::de::Error| anyhow::anyhow!("{}: {e}", path.display()))?;
+            Ok(table.contains_key(key))
+        };
+        let task = match &args.task {
+            Some(t) => Some(t.clone()),
+            None if named("task")? => None,
+            None => Some(DEFAULT_TASK.to_owned()),
+        };
+        let algo = match &args.algo {
+            Some(a) => Some(a.clone()),
+            None if named("algo")? => None,
+            None => Some(DEFAULT_ALGO.to_owned()),
+        };
         Some(train::new_trainer(
-            Some(&args.task),
-            Some(&args.algo),
+            task.as_deref(),
+            algo.as_deref(),
             args.config.as_deref(),
             Some(args.seed),
             args.steps,
@@ -299,13 +327,16 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
         result.algo, trainer.cfg.total_steps
     ));
     let t = Instant::now();
-    if train::train_loop(&mut trainer, &train_dir, !args.resume, 10, args.quiet)?
-        == Ended::Interrupted
+    let resume = format!("gpo pipeline --resume --out {}", out.display());
+    if train::train_loop(
+        &mut trainer,
+        &train_dir,
+        !args.resume,
+        10,
+        args.quiet,
+        &resume,
+    )? == Ended::Interrupted
     {
-        eprintln!(
-            "the pipeline stopped during training; continue it with: gpo pipeline --resume --out {}",
-            out.display()
-        );
         return Ok(ExitCode::from(130));
     }
     stages.end("train", t, StageStatus::Passed);
