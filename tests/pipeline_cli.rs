@@ -17,6 +17,11 @@ fn stage<'a>(result: &'a Value, name: &str) -> &'a Value {
         .unwrap_or_else(|| panic!("no stage {name}"))
 }
 
+/// `DIR/pipeline.json`.
+fn pipeline_json(out: &std::path::Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap()
+}
+
 fn status(result: &Value, name: &str) -> String {
     stage(result, name)["status"].as_str().unwrap().to_owned()
 }
@@ -55,8 +60,7 @@ fn continuous_pipeline_runs_every_stage_and_reports() {
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
-    let result: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap();
+    let result = pipeline_json(&out);
     for s in [
         "train",
         "evaluate",
@@ -166,8 +170,7 @@ fn continuous_pipeline_runs_every_stage_and_reports() {
         err.contains("replacing the previous pipeline output"),
         "{err}"
     );
-    let result: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap();
+    let result = pipeline_json(&out);
     assert_eq!(stage(&result, "firmware")["detail"], "--no-firmware");
     assert!(!out.join("firmware").exists());
 }
@@ -228,8 +231,7 @@ fn discrete_memory_pipeline_runs_firmware_and_explains_the_skipped_certificate()
         out.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{stdout}\n{err}");
-    let result: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap();
+    let result = pipeline_json(&out);
     assert_eq!(status(&result, "replay-crate"), "passed");
     let certify = stage(&result, "certify");
     assert_eq!(certify["status"], "skipped");
@@ -337,8 +339,7 @@ fn an_interrupted_pipeline_resumes_where_training_stopped() {
     ]);
     assert_eq!(code, 0, "{err}");
     assert!(!err.contains("replacing"), "{err}");
-    let result: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap();
+    let result = pipeline_json(&out);
     let steps = result["eval"]["env_steps"].as_u64().unwrap();
     assert!(steps >= 61_440, "{steps}");
     let iterations: Vec<u64> = std::fs::read_to_string(&metrics)
@@ -374,8 +375,7 @@ fn a_config_file_names_the_pipelines_task_unless_the_command_line_does() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{err}");
-    let result: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap();
+    let result = pipeline_json(&out);
     assert_eq!(
         (result["task"].as_str(), result["algo"].as_str()),
         (Some("tigerdoor"), Some("gpo-clip"))
@@ -397,8 +397,7 @@ fn a_config_file_names_the_pipelines_task_unless_the_command_line_does() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{err}");
-    let result: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap();
+    let result = pipeline_json(&out);
     assert_eq!(
         (result["task"].as_str(), result["algo"].as_str()),
         (Some("tigerdoor-alt"), Some("ppo"))

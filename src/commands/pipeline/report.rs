@@ -211,7 +211,7 @@ pub fn write(out: &Path, r: &PipelineResult, steps: &[Step], table: &str) -> Res
             &format!("action {d}"),
             first
                 .iter()
-                .map(|s| (s.step as f64, f64::from(s.action[d])))
+                .filter_map(|s| Some((s.step as f64, f64::from(*s.action.get(d)?))))
                 .collect(),
         ));
         if let Some(c) = r.certified.iter().find(|c| c.action == d && c.required) {
