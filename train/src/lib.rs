@@ -6,7 +6,7 @@
 //!
 //! - [`config`]: every hyperparameter, per-task defaults, TOML overrides.
 //! - [`trainer`]: the training loop ([`trainer::Trainer`]), checkpoints ([`checkpoint`]).
-//! - [`algo`]: PPO, PPO-asym, the GPO variants, ADVISOR-co, A2D; [`env`]: the tasks.
+//! - [`algo`]: PPO, PPO-asym, the GPO variants, ADVISOR-co, A2D; [`env`](mod@env): the tasks.
 //! - [`eval`]: returns of learner and guider; [`plot`]: SVG curves.
 //!
 //! A short run that trains, checkpoints, resumes bit-exactly and evaluates:

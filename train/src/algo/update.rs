@@ -12,7 +12,7 @@
 //!
 //! A recurrent learner's minibatches are whole sequences: `B / minibatches`
 //! envs with all `T` of their steps, run by backpropagation through time
-//! from the states the rollout began with ([`Seqs`]).
+//! from the states the rollout began with (`Seqs`).
 //!
 //! Gradients flow only where the paper's stop-gradients allow: the BC term
 //! reaches the learner's parameters alone, the backtracking term the
