@@ -212,6 +212,10 @@ fn pipeline_refuses_a_directory_that_is_not_its_own() {
     let (code, _, err) = gpo(&["pipeline", "--resume", "--out", fresh.to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(err.contains("no interrupted pipeline"), "{err}");
+    // A resumed pipeline's settings are its checkpoint's.
+    let (code, _, err) = gpo(&["pipeline", "--resume", "--seed", "3"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--seed") && err.contains("--resume"), "{err}");
 }
 
 #[test]
@@ -361,7 +365,7 @@ fn an_interrupted_pipeline_resumes_where_training_stopped() {
 fn a_config_file_names_the_pipelines_task_unless_the_command_line_does() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("c.toml");
-    std::fs::write(&cfg, "task = \"tigerdoor\"\ntotal_steps = 2048\n").unwrap();
+    std::fs::write(&cfg, "task = \"tigerdoor\"\ntotal_steps = 2048\nseed = 5\n").unwrap();
     let out = dir.path().join("p");
     let (code, _, err) = gpo(&[
         "pipeline",
@@ -381,6 +385,7 @@ fn a_config_file_names_the_pipelines_task_unless_the_command_line_does() {
         (Some("tigerdoor"), Some("gpo-clip"))
     );
     assert_eq!(result["eval"]["env_steps"], 2048);
+    assert_eq!(result["seed"], 5);
     let (code, _, err) = gpo(&[
         "pipeline",
         "--config",

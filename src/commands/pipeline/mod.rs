@@ -60,9 +60,9 @@ pub struct PipelineArgs {
     /// Algorithm (`gpo algos`) [default: the config's `algo`, else gpo-clip].
     #[arg(long)]
     algo: Option<String>,
-    /// Seed of training (the rollout uses seed + 1).
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    /// Seed of training [default: the config's `seed`, else 0] (the rollout uses seed + 1).
+    #[arg(long)]
+    seed: Option<u64>,
     /// Environment steps [default: the task's, `gpo config --print-default --task T`].
     #[arg(long)]
     steps: Option<u64>,
@@ -82,8 +82,9 @@ pub struct PipelineArgs {
     /// away from the limits (reported, not required: a finding about saturation).
     #[arg(long, default_value_t = 0.05, value_name = "FRACTION")]
     saturation: f64,
-    /// Continue an interrupted pipeline's training from DIR/train, then run the rest.
-    #[arg(long)]
+    /// Continue an interrupted pipeline's training from DIR/train, then run the
+    /// rest (task, algorithm, seed and config come from its checkpoint).
+    #[arg(long, conflicts_with_all = ["task", "algo", "seed", "config"])]
     resume: bool,
     /// Skip the Cortex-M4F stage even if the target and QEMU are installed.
     #[arg(long)]
@@ -288,7 +289,7 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
             task.as_deref(),
             algo.as_deref(),
             args.config.as_deref(),
-            Some(args.seed),
+            args.seed,
             args.steps,
             None,
         )?)
