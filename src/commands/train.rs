@@ -11,7 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use gpo_train::algo::{Algo, Role};
 use gpo_train::checkpoint::Checkpoint;
-use gpo_train::config::TrainConfig;
+use gpo_train::config::{TrainConfig, DEFAULT_ALGO, DEFAULT_TASK};
 use gpo_train::env;
 use gpo_train::eval::evaluate;
 use gpo_train::plot::{self, Series};
@@ -105,35 +105,48 @@ fn write_curves(out: &Path, metrics: &[Point], title: &str) -> Result<()> {
     Ok(())
 }
 
-/// A new run's trainer from the command line (task, algorithm, config file, overrides).
-pub(crate) fn new_trainer(
-    task: Option<&str>,
-    algo: Option<&str>,
-    config: Option<&Path>,
-    seed: Option<u64>,
-    steps: Option<u64>,
-    noise: Option<f64>,
-) -> Result<Trainer> {
-    let algo = algo.map(parse_algo).transpose()?;
-    let text = config
-        .map(|p| std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display())))
-        .transpose()?;
-    let path = config.map(|p| p.display().to_string());
-    let file = text.as_deref().zip(path.as_deref());
-    let mut cfg = TrainConfig::resolve(file, task, algo)?;
-    if let Some(seed) = seed {
-        cfg.seed = seed;
+/// A new run's configuration from the command line (task, algorithm, config
+/// file, overrides); `fallback` is the `(task, algo)` when neither the
+/// command line nor the file names them.
+pub(crate) struct NewRun<'a> {
+    pub task: Option<&'a str>,
+    pub algo: Option<&'a str>,
+    pub config: Option<&'a Path>,
+    pub seed: Option<u64>,
+    pub steps: Option<u64>,
+    pub noise: Option<f64>,
+    pub fallback: (&'a str, Algo),
+}
+
+impl NewRun<'_> {
+    /// The resolved, validated configuration.
+    pub(crate) fn config(&self) -> Result<TrainConfig> {
+        let algo = self.algo.map(parse_algo).transpose()?;
+        let text = self
+            .config
+            .map(|p| std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display())))
+            .transpose()?;
+        let path = self.config.map(|p| p.display().to_string());
+        let file = text.as_deref().zip(path.as_deref());
+        let mut cfg = TrainConfig::resolve_or(file, self.task, algo, self.fallback)?;
+        if let Some(seed) = self.seed {
+            cfg.seed = seed;
+        }
+        if let Some(steps) = self.steps {
+            cfg.total_steps = steps;
+        }
+        if self.noise.is_some() {
+            cfg.noise = self.noise;
+        }
+        cfg.validate()
+            .map_err(|m| anyhow::anyhow!("invalid configuration: {m}"))?;
+        Ok(cfg)
     }
-    if let Some(steps) = steps {
-        cfg.total_steps = steps;
+
+    /// A trainer for it; an unknown task is `Trainer::new`'s typed error (with a suggestion).
+    pub(crate) fn trainer(&self) -> Result<Trainer> {
+        Ok(Trainer::new(self.config()?)?)
     }
-    if noise.is_some() {
-        cfg.noise = noise;
-    }
-    cfg.validate()
-        .map_err(|m| anyhow::anyhow!("invalid configuration: {m}"))?;
-    // An unknown task is Trainer::new's typed error (with a suggestion).
-    Ok(Trainer::new(cfg)?)
 }
 
 /// A run's trainer resumed from `dir/checkpoint.json`.
@@ -365,20 +378,19 @@ fn config_difference(a: &TrainConfig, b: &TrainConfig) -> String {
 
 /// Runs `gpo train`.
 pub fn run(args: &TrainArgs) -> Result<ExitCode> {
-    let build = || {
-        new_trainer(
-            args.task.as_deref(),
-            args.algo.as_deref(),
-            args.config.as_deref(),
-            args.seed,
-            args.steps,
-            args.noise,
-        )
+    let new_run = NewRun {
+        task: args.task.as_deref(),
+        algo: args.algo.as_deref(),
+        config: args.config.as_deref(),
+        seed: args.seed,
+        steps: args.steps,
+        noise: args.noise,
+        fallback: (DEFAULT_TASK, DEFAULT_ALGO),
     };
     let (mut trainer, dir, fresh) = match (&args.resume, &args.out) {
         (Some(dir), _) => (resume_trainer(dir, args.steps)?, dir.clone(), false),
         (None, Some(dir)) if args.continue_run && dir.join("checkpoint.json").exists() => {
-            let wanted = build()?.cfg;
+            let wanted = new_run.config()?;
             let t = resume_trainer(dir, None)?;
             if t.cfg != wanted {
                 bail!(
@@ -407,7 +419,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
             if ckpt_path.exists() && !args.force {
                 bail!("{}: a run already exists here; continue it with `gpo train --resume {}`, choose another --out, or pass --force to start over", ckpt_path.display(), dir.display());
             }
-            (build()?, dir.clone(), true)
+            (new_run.trainer()?, dir.clone(), true)
         }
         (None, None) => bail!("give --out DIR for a new run or --resume DIR to continue one"),
     };

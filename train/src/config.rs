@@ -369,8 +369,21 @@ impl TrainConfig {
         task: Option<&str>,
         algo: Option<Algo>,
     ) -> Result<TrainConfig, TrainError> {
+        Self::resolve_or(file, task, algo, (DEFAULT_TASK, DEFAULT_ALGO))
+    }
+
+    /// [`TrainConfig::resolve`] with another fallback `(task, algo)` for
+    /// when neither the command line nor the document names them (`gpo
+    /// pipeline` falls back to cartpole-hard and gpo-clip).
+    pub fn resolve_or(
+        file: Option<(&str, &str)>,
+        task: Option<&str>,
+        algo: Option<Algo>,
+        fallback: (&str, Algo),
+    ) -> Result<TrainConfig, TrainError> {
+        let (default_task, default_algo) = fallback;
         let Some((text, path)) = file else {
-            let cfg = Self::defaults(task.unwrap_or(DEFAULT_TASK), algo.unwrap_or(DEFAULT_ALGO));
+            let cfg = Self::defaults(task.unwrap_or(default_task), algo.unwrap_or(default_algo));
             return Ok(cfg);
         };
         let err = |message: String| TrainError::Config {
@@ -386,7 +399,7 @@ impl TrainConfig {
                 .as_str()
                 .ok_or_else(|| err(format!("task = {v}: expected a task name (`gpo tasks`)")))?
                 .to_owned(),
-            (None, None) => DEFAULT_TASK.to_owned(),
+            (None, None) => default_task.to_owned(),
         };
         let algo = match (algo, table.get("algo")) {
             (Some(a), _) => a,
@@ -396,7 +409,7 @@ impl TrainConfig {
                     Algo::ALL.map(|a| a.name()).join(", ")
                 ))
             })?,
-            (None, None) => DEFAULT_ALGO,
+            (None, None) => default_algo,
         };
         let mut cfg = Self::with_toml(&Self::defaults(&task, algo), text, path)?;
         cfg.task = task;

@@ -31,6 +31,7 @@ use gpo_export::checkpoint::ActionSpace;
 use gpo_export::codegen::{self, CodegenOptions, RuntimeDep};
 use gpo_export::freeze;
 use gpo_export::report::ExportReport;
+use gpo_train::algo::Algo;
 use gpo_train::env;
 use gpo_verify::bounds::certificate::Certificate;
 use gpo_verify::bounds::{certify, spec, Status};
@@ -45,7 +46,7 @@ use super::train::{self, Ended, Summary};
 /// The pipeline's task when neither `--task` nor the config names one.
 const DEFAULT_TASK: &str = "cartpole-hard";
 /// The pipeline's algorithm when neither `--algo` nor the config names one.
-const DEFAULT_ALGO: &str = "gpo-clip";
+const DEFAULT_ALGO: Algo = Algo::GpoClip;
 
 /// Marks a directory as a pipeline's output, which a later pipeline may replace.
 const MARKER: &str = ".gpo-pipeline";
@@ -259,44 +260,23 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
     }
     let out = absolute(&args.out)?;
     // Fail on a bad task, algorithm or config before touching the directory.
-    let mut trainer = if args.resume {
+    let fresh = if args.resume {
         None
     } else {
-        // The pipeline's own defaults apply only where neither the command
-        // line nor the config file names a task or algorithm.
-        let named = |key: &str| -> Result<bool> {
-            let Some(path) = &args.config else {
-                return Ok(false);
-            };
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            let table: toml::Table = text
-                .parse()
-                .map_err(|e: toml::de::Error| anyhow::anyhow!("{}: {e}", path.display()))?;
-            Ok(table.contains_key(key))
+        let run = train::NewRun {
+            task: args.task.as_deref(),
+            algo: args.algo.as_deref(),
+            config: args.config.as_deref(),
+            seed: args.seed,
+            steps: args.steps,
+            noise: None,
+            fallback: (DEFAULT_TASK, DEFAULT_ALGO),
         };
-        let task = match &args.task {
-            Some(t) => Some(t.clone()),
-            None if named("task")? => None,
-            None => Some(DEFAULT_TASK.to_owned()),
-        };
-        let algo = match &args.algo {
-            Some(a) => Some(a.clone()),
-            None if named("algo")? => None,
-            None => Some(DEFAULT_ALGO.to_owned()),
-        };
-        Some(train::new_trainer(
-            task.as_deref(),
-            algo.as_deref(),
-            args.config.as_deref(),
-            args.seed,
-            args.steps,
-            None,
-        )?)
+        Some(run.trainer()?)
     };
     prepare(&out, args.resume)?;
     let train_dir = out.join("train");
-    let mut trainer = match trainer.take() {
+    let mut trainer = match fresh {
         Some(t) => t,
         None => train::resume_trainer(&train_dir, args.steps)?,
     };

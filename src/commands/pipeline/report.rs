@@ -9,10 +9,7 @@ use gpo_train::plot::{self, Series};
 use gpo_verify::log::Step;
 
 use super::{PipelineResult, StageStatus};
-
-fn pm(v: [f64; 2]) -> String {
-    format!("{:.3} ± {:.3}", v[0], v[1])
-}
+use crate::commands::train::pm;
 
 fn kib(b: u64) -> String {
     if b >= 10 * 1024 {
