@@ -37,6 +37,9 @@ enum Command {
     Rollout(commands::rollout::RolloutArgs),
     /// Freeze a checkpoint's learner and generate a `no_std` controller crate.
     Export(commands::export::ExportArgs),
+    /// Bring in actors trained elsewhere (ONNX, `.nnet`) and verification properties (VNNLIB).
+    #[command(subcommand)]
+    Import(commands::import::ImportCommand),
     /// Check an exported controller: replay logs through it, certify its action limits.
     #[command(subcommand)]
     Verify(commands::verify::VerifyCommand),
@@ -94,6 +97,7 @@ fn main() -> ExitCode {
         Command::Rollout(args) => commands::rollout::run(&args),
         Command::Export(args) => commands::export::run(&args),
         Command::Verify(cmd) => commands::verify::run(&cmd),
+        Command::Import(cmd) => commands::import::run(&cmd),
         Command::Sweep(args) => commands::sweep::run(&args),
         Command::Report(args) => commands::report::run(&args),
         Command::Tasks => commands::train::tasks(),

@@ -238,5 +238,6 @@ pub fn apply_head(head: &ActionHead, y: &[f32]) -> Action {
                 .collect(),
         ),
         ActionHead::CategoricalArgmax { .. } => Action::Discrete(argmax_slice(y)),
+        ActionHead::Identity { .. } => Action::Continuous(y.to_vec()),
     }
 }

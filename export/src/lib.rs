@@ -7,6 +7,7 @@
 //! - [`interp`]: runs a model through the `gpo-runtime` kernels, bit-identical to generated code.
 //! - [`reference`](mod@reference): an independent f64 forward pass for tolerance checks.
 //! - [`codegen`]: model → crate; [`report`]: flash, RAM, MACs.
+//! - [`onnx`]: ONNX import and export; [`nnet`]: `.nnet` import.
 //!
 //! A model built in code (a trained one comes from [`freeze::freeze_file`]
 //! on a checkpoint), run through the interpreter and generated as a crate:
@@ -57,6 +58,8 @@ pub mod freeze;
 pub mod interp;
 pub mod model;
 pub mod network;
+pub mod nnet;
+pub mod onnx;
 pub mod output;
 pub mod reference;
 pub mod report;

@@ -40,6 +40,12 @@ pub enum ActionHead {
         /// Number of discrete actions.
         actions: usize,
     },
+    /// The network's output as it is, `[outputs]`: imported models whose
+    /// head is not known, and verification benchmarks (VNN-COMP's `Y`).
+    Identity {
+        /// Output length.
+        outputs: usize,
+    },
 }
 
 impl ActionHead {
@@ -50,6 +56,7 @@ impl ActionHead {
                 low.len()
             }
             ActionHead::CategoricalArgmax { actions } => *actions,
+            ActionHead::Identity { outputs } => *outputs,
         }
     }
 
@@ -59,7 +66,17 @@ impl ActionHead {
             ActionHead::TanhGaussianMean { low, high } | ActionHead::GaussianMean { low, high } => {
                 Some((low, high))
             }
-            ActionHead::CategoricalArgmax { .. } => None,
+            ActionHead::CategoricalArgmax { .. } | ActionHead::Identity { .. } => None,
+        }
+    }
+
+    /// The head's `"type"` name in `model.json`.
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            ActionHead::TanhGaussianMean { .. } => "tanh_gaussian_mean",
+            ActionHead::GaussianMean { .. } => "gaussian_mean",
+            ActionHead::CategoricalArgmax { .. } => "categorical_argmax",
+            ActionHead::Identity { .. } => "identity",
         }
     }
 
@@ -86,7 +103,14 @@ impl ActionHead {
                 Ok(())
             }
             None if self.input_dim() == 0 => Err(ModelError::DimMismatch {
-                field: format!("{field}.actions"),
+                field: format!(
+                    "{field}.{}",
+                    if matches!(self, ActionHead::Identity { .. }) {
+                        "outputs"
+                    } else {
+                        "actions"
+                    }
+                ),
                 expected: 1,
                 got: 0,
             }),

@@ -112,7 +112,7 @@ pub fn head(head: &ActionHead, y: &[f64]) -> Vec<f64> {
             .zip(low.iter().zip(high))
             .map(|(x, (l, h))| x.clamp(f64::from(*l), f64::from(*h)))
             .collect(),
-        ActionHead::CategoricalArgmax { .. } => y.to_vec(),
+        ActionHead::CategoricalArgmax { .. } | ActionHead::Identity { .. } => y.to_vec(),
     }
 }
 

@@ -21,8 +21,12 @@ pub struct ExportArgs {
     #[arg(long, value_name = "FILE")]
     model: Option<PathBuf>,
     /// Output directory: `Cargo.toml`, `src/lib.rs`, `src/weights.rs`, `model.json`.
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
+    #[arg(long, value_name = "DIR", required_unless_present = "onnx")]
+    out: Option<PathBuf>,
+    /// Also (or only, without --out) write the learner as ONNX (opset 13): inputs `obs` and
+    /// `h_in_K`, outputs `action`, `head_input` and `h_out_K`.
+    #[arg(long, value_name = "FILE")]
+    onnx: Option<PathBuf>,
     /// Cargo package name of the generated crate (default: the directory name, or `gpo-controller`).
     #[arg(long, value_name = "CRATE")]
     name: Option<String>,
@@ -32,7 +36,7 @@ pub struct ExportArgs {
     /// Depend on `gpo-runtime` from a registry at this version requirement instead of a path.
     #[arg(long, value_name = "VERSION")]
     runtime_version: Option<String>,
-    /// Replace DIR if it exists (atomically: the old one is removed only once the new one is in place).
+    /// Replace DIR (and the --onnx file) if it exists (atomically: the old one is removed only once the new one is in place).
     #[arg(long)]
     force: bool,
 }
@@ -96,7 +100,19 @@ pub fn run(args: &ExportArgs) -> Result<ExitCode> {
         (None, Some(m)) => Model::load(m)?,
         (None, None) => anyhow::bail!("give --checkpoint or --model"),
     };
-    let out = absolute(&args.out).with_context(|| format!("resolving {}", args.out.display()))?;
+    if let Some(path) = &args.onnx {
+        gpo_export::onnx::write::write_file(&model, path, args.force)?;
+        say!(
+            "wrote {} (ONNX opset {}, model sha256:{})",
+            path.display(),
+            gpo_export::onnx::OPSET,
+            model.sha256()?
+        );
+    }
+    let Some(out) = &args.out else {
+        return Ok(ExitCode::SUCCESS);
+    };
+    let out = absolute(out).with_context(|| format!("resolving {}", out.display()))?;
     let runtime = match (&args.runtime_version, &args.runtime_path) {
         (Some(v), _) => RuntimeDep::Version(v.clone()),
         (None, Some(p)) => {

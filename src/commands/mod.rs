@@ -11,6 +11,7 @@ macro_rules! say {
 
 pub mod config;
 pub mod export;
+pub mod import;
 pub mod interrupt;
 pub mod pipeline;
 pub mod report;

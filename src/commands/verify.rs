@@ -8,7 +8,8 @@ use clap::{Args, Subcommand};
 
 use gpo_export::model::Model;
 use gpo_verify::bounds::certificate::Certificate;
-use gpo_verify::bounds::{certify, spec, Status};
+use gpo_verify::bounds::query::{self, Answer};
+use gpo_verify::bounds::{certify, spec, vnnlib, Status};
 use gpo_verify::log::ros2::{read_ros2, JointField, Selection};
 use gpo_verify::log::{read_log, LogError, Reference};
 use gpo_verify::replay::harness::CrateController;
@@ -30,8 +31,14 @@ pub struct BoundsArgs {
     #[arg(long, value_name = "FILE")]
     model: PathBuf,
     /// The properties (see `gpo-verify`'s `bounds::spec` for the format).
+    #[arg(long, value_name = "FILE", required_unless_present = "vnnlib", conflicts_with = "vnnlib")]
+    spec: Option<PathBuf>,
+    /// A VNNLIB property instead of a spec: answers sat (with a counterexample), unsat or unknown.
     #[arg(long, value_name = "FILE")]
-    spec: PathBuf,
+    vnnlib: Option<PathBuf>,
+    /// With --vnnlib: write VNN-COMP's result file (`sat` and the counterexample, `unsat`, `unknown`).
+    #[arg(long, value_name = "FILE", requires = "vnnlib")]
+    result: Option<PathBuf>,
     /// Methods to run, overriding the spec's `options.methods` (any of ibp, crown, lp, lp-tighten, bab, attack).
     #[arg(long, value_name = "LIST", value_delimiter = ',')]
     methods: Option<Vec<String>>,
@@ -202,7 +209,18 @@ fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
 
 fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
     let model = Model::load(&args.model)?;
-    let mut spec = spec::load(&args.spec, &model)?;
+    let (mut spec, spec_path) = match (&args.spec, &args.vnnlib) {
+        (Some(s), _) => (spec::load(s, &model)?, s),
+        (None, Some(v)) => (
+            spec::Spec {
+                options: gpo_verify::bounds::Options::default(),
+                properties: vec![],
+                queries: vec![vnnlib::load(v, &model)?],
+            },
+            v,
+        ),
+        (None, None) => bail!("give --spec or --vnnlib"),
+    };
     if let Some(m) = &args.methods {
         spec.options = spec
             .options
@@ -255,24 +273,74 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
         }
         results.push(r);
     }
-    let cert = Certificate::new(
+    let mut query_results = Vec::new();
+    for q in &spec.queries {
+        let r = query::check(&model, q, &spec.options)
+            .with_context(|| format!("{}: the model is invalid", args.model.display()))?;
+        say!("{}: {} case(s)", q.name, q.cases.len());
+        match &r.answer {
+            Answer::Unsat { by } => {
+                let mut methods = by.clone();
+                methods.dedup();
+                say!(
+                    "  unsat: CERTIFIED (no case reachable), by {} ({:.2} s)",
+                    methods.join(", "),
+                    r.seconds
+                )
+            }
+            Answer::Sat { witness: w } => say!(
+                "  sat: VIOLATED in case {}: obs {:?}{} gives y = {:?} ({:.2} s)",
+                w.case,
+                w.obs,
+                if w.hidden.is_empty() {
+                    String::new()
+                } else {
+                    format!(" with hidden state {:?}", w.hidden)
+                },
+                w.y,
+                r.seconds
+            ),
+            Answer::Unknown { reason } => say!("  unknown: {reason}"),
+        }
+        if r.bab.branches > 0 {
+            say!(
+                "  branch and bound: {} branches, {} proved, {} open, depth {}",
+                r.bab.branches,
+                r.bab.certified,
+                r.bab.open,
+                r.bab.depth
+            );
+        }
+        if let (Some(path), Some(_)) = (&args.result, &args.vnnlib) {
+            Report::write(path, &vnnlib::result_text(&r.answer))
+                .with_context(|| format!("{}: writing the result", path.display()))?;
+        }
+        query_results.push(r);
+    }
+    let mut cert = Certificate::new(
         model.sha256()?,
         args.model.display().to_string(),
-        args.spec.display().to_string(),
+        spec_path.display().to_string(),
         spec.options,
         results,
         start.elapsed().as_secs_f64(),
     );
+    cert.set_queries(query_results);
     if let Some(p) = &args.json {
         Report::write(p, &cert.to_json())
             .with_context(|| format!("{}: writing the certificate", p.display()))?;
     }
-    let n = cert.properties.len();
+    let n = cert.properties.len() + cert.queries.len();
     let ok = cert
         .properties
         .iter()
         .filter(|p| matches!(p.status, Status::Certified { .. }))
-        .count();
+        .count()
+        + cert
+            .queries
+            .iter()
+            .filter(|q| matches!(q.answer, Answer::Unsat { .. }))
+            .count();
     say!("{ok} of {n} properties certified");
     Ok(if cert.all_certified {
         ExitCode::SUCCESS

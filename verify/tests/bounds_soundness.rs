@@ -134,7 +134,7 @@ proptest! {
             }
             // Projected gradient ascent cannot leave any method's action bounds either.
             for mb in [b.ibp, crown, lp] {
-                let mut probe = Probe { interp: &mut interp, k, hidden: vec![], evaluations: 0 };
+                let mut probe = Probe { interp: &mut interp, k, rows: None, hidden: vec![], evaluations: 0 };
                 let escaped = attack::search(&mut probe, &r, mb.action[0], mb.action[1], 32, 20, seed);
                 prop_assert!(escaped.is_none(), "search left {:?}: {escaped:?}", mb.action);
             }

@@ -151,6 +151,12 @@ pub(super) fn generate(
             quote!(categorical_argmax(#input)),
             " Action: the index of the largest logit (lowest index on ties), in `0..ACTION_COUNT`.",
         ),
+        ActionHead::Identity { .. } => (
+            quote!(),
+            quote!([f32; ACTION_DIM]),
+            quote!(*#input),
+            " Action: the network's output as it is (an identity head: no limits are applied).",
+        ),
     };
     let mut uses = vec![];
     if uses_act {

@@ -6,6 +6,7 @@
 //! through GRU cells; steps are projected back into the box.
 
 use gpo_export::interp::{Action, Interpreter};
+use gpo_export::model::ActionHead;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -29,6 +30,10 @@ pub struct Probe<'a> {
     pub interp: &'a mut Interpreter,
     /// Action index.
     pub k: usize,
+    /// Instead of action `k`: `max_i (a_i·y − b_i)` over these rows, in f64
+    /// and then rounded to f32, with `y` the action (continuous and identity
+    /// heads) or the logits (argmax). Output properties search with it.
+    pub rows: Option<Vec<(Vec<f64>, f64)>>,
     /// Hidden sizes (empty for feed-forward).
     pub hidden: Vec<usize>,
     /// Evaluations done.
@@ -51,13 +56,40 @@ impl Probe<'_> {
             hidden.push(s.clone());
             at += size;
         }
-        let a = match self.interp.act(&obs) {
-            Ok(Action::Continuous(v)) => v.get(self.k).copied().unwrap_or(f32::NAN),
-            Ok(Action::Discrete(i)) => i as f32,
-            Err(_) => f32::NAN,
+        let a = match &self.rows {
+            Some(rows) => match outputs(self.interp, &obs) {
+                Some(y) => rows
+                    .iter()
+                    .map(|(a, b)| margin(a, *b, &y))
+                    .fold(f64::NEG_INFINITY, f64::max) as f32,
+                None => f32::NAN,
+            },
+            None => match self.interp.act(&obs) {
+                Ok(Action::Continuous(v)) => v.get(self.k).copied().unwrap_or(f32::NAN),
+                Ok(Action::Discrete(i)) => i as f32,
+                Err(_) => f32::NAN,
+            },
         };
         (a, obs, hidden)
     }
+}
+
+/// `y` of an output property: the action of a continuous or identity head,
+/// the logits of an argmax head. Advances recurrent state.
+pub fn outputs(interp: &mut Interpreter, obs: &[f32]) -> Option<Vec<f32>> {
+    if matches!(interp.head(), ActionHead::CategoricalArgmax { .. }) {
+        interp.head_input(obs).ok().map(<[f32]>::to_vec)
+    } else {
+        match interp.act(obs).ok()? {
+            Action::Continuous(v) => Some(v),
+            Action::Discrete(_) => None,
+        }
+    }
+}
+
+/// `a·y − b`, exactly enough (f64 sums of f32 products).
+pub fn margin(a: &[f64], b: f64, y: &[f32]) -> f64 {
+    a.iter().zip(y).map(|(a, y)| a * f64::from(*y)).sum::<f64>() - b
 }
 
 /// Moves every coordinate to an f32 value inside the region (the controller

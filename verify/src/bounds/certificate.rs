@@ -2,6 +2,7 @@
 
 use serde::Serialize;
 
+use super::query::{Answer, QueryResult};
 use super::{Options, PropertyResult, Status};
 
 /// The document `gpo verify bounds --json` writes.
@@ -21,7 +22,10 @@ pub struct Certificate {
     pub options: Options,
     /// In spec order.
     pub properties: Vec<PropertyResult>,
-    /// Every property certified.
+    /// Output properties and queries, in spec order (absent when none).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub queries: Vec<QueryResult>,
+    /// Every property certified (every query `unsat`).
     pub all_certified: bool,
     /// Wall time (s).
     pub seconds: f64,
@@ -48,9 +52,18 @@ impl Certificate {
             spec,
             options,
             properties,
+            queries: Vec::new(),
             all_certified: all,
             seconds,
         }
+    }
+
+    /// Adds the output properties' and queries' results.
+    pub fn set_queries(&mut self, queries: Vec<QueryResult>) {
+        self.all_certified &= queries
+            .iter()
+            .all(|q| matches!(q.answer, Answer::Unsat { .. }));
+        self.queries = queries;
     }
 
     /// Pretty JSON.

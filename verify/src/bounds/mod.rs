@@ -16,8 +16,10 @@ pub mod gru;
 pub mod ibp;
 pub mod lp;
 pub mod net;
+pub mod query;
 pub mod relax;
 pub mod spec;
+pub mod vnnlib;
 
 use std::time::Instant;
 
@@ -203,7 +205,7 @@ pub fn head_range(head: &ActionHead, k: usize, lo: f64, hi: f64) -> [f32; 2] {
             gpo_runtime::head::gaussian_mean_value(a, low[k], high[k]),
             gpo_runtime::head::gaussian_mean_value(b, low[k], high[k]),
         ],
-        ActionHead::CategoricalArgmax { .. } => [a, b],
+        ActionHead::CategoricalArgmax { .. } | ActionHead::Identity { .. } => [a, b],
     }
 }
 
@@ -405,6 +407,7 @@ pub fn certify(
     let mut probe = Probe {
         interp: &mut interp,
         k: p.action,
+        rows: None,
         hidden: hidden.clone(),
         evaluations: 0,
     };

@@ -21,6 +21,24 @@
 //! limits = [-1.0, 1.0]
 //! box_from_log = "run.mcap"      # relative to this file
 //! margin = 0.1                   # fraction of each observed range added on both sides
+//!
+//! [[property]]
+//! name = "lean and cart together"
+//! linear = [{ c = [1.0, -0.5], d = 0.8 }]   # every c·y ≤ d must hold (y: the action)
+//! box_from_log = "run.mcap"
+//!
+//! [[property]]                   # discrete controllers
+//! name = "keeps pushing left"
+//! argmax = 0                     # the chosen action stays 0 (y: the logits)
+//! obs_low = [-0.1, -0.1]
+//! obs_high = [0.1, 0.1]
+//!
+//! [[query]]                      # VNN-COMP style (`gpo import vnnlib` writes these):
+//! name = "prop"                  # sat if some case's box reaches its clause
+//! [[query.case]]
+//! obs_low = [-1.0, -1.0]
+//! obs_high = [1.0, 1.0]
+//! clause = [{ a = [1.0, -1.0], b = 0.0, strict = false }]   # a·y ≤ b, all of them
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -28,6 +46,7 @@ use std::path::{Path, PathBuf};
 use gpo_export::model::{ActionHead, Model};
 use serde::Deserialize;
 
+use super::query::{output_dim, Case, Ineq, Query};
 use super::{Options, Property};
 use crate::log::read_log;
 
@@ -57,8 +76,10 @@ struct RawOptions {
 #[serde(deny_unknown_fields)]
 struct RawProperty {
     name: Option<String>,
-    action: usize,
-    limits: [f64; 2],
+    action: Option<usize>,
+    limits: Option<[f64; 2]>,
+    linear: Option<Vec<RawRow>>,
+    argmax: Option<usize>,
     obs_low: Option<Vec<f64>>,
     obs_high: Option<Vec<f64>>,
     box_from_log: Option<PathBuf>,
@@ -67,9 +88,43 @@ struct RawProperty {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+struct RawRow {
+    c: Vec<f64>,
+    d: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawIneq {
+    a: Vec<f64>,
+    b: f64,
+    #[serde(default)]
+    strict: bool,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCase {
+    obs_low: Vec<f64>,
+    obs_high: Vec<f64>,
+    clause: Vec<RawIneq>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawQuery {
+    name: Option<String>,
+    case: Vec<RawCase>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct RawSpec {
     options: Option<RawOptions>,
+    #[serde(default)]
     property: Vec<RawProperty>,
+    #[serde(default)]
+    query: Vec<RawQuery>,
 }
 
 /// A parsed, validated spec.
@@ -77,8 +132,10 @@ struct RawSpec {
 pub struct Spec {
     /// Methods and budgets.
     pub options: Options,
-    /// The properties, boxes resolved.
+    /// The action-limit properties, boxes resolved.
     pub properties: Vec<Property>,
+    /// Output properties (`linear`, `argmax`) and `[[query]]` tables.
+    pub queries: Vec<Query>,
 }
 
 /// Reads and validates `path` against `model`.
@@ -115,126 +172,220 @@ pub fn load(path: &Path, model: &Model) -> Result<Spec, SpecError> {
         }
         options.seed = o.seed.unwrap_or(0);
     }
-    if raw.property.is_empty() {
+    if raw.property.is_empty() && raw.query.is_empty() {
         return Err(err(
             "property",
-            "is empty: give at least one [[property]]".into(),
+            "is empty: give at least one [[property]] (or [[query]])".into(),
         ));
     }
-    let (low, _) = match &model.head {
-        ActionHead::TanhGaussianMean { low, high } | ActionHead::GaussianMean { low, high } => {
-            (low, high)
-        }
-        ActionHead::CategoricalArgmax { .. } => {
-            return Err(err(
-                "property",
-                "the model's actions are discrete (argmax): action limits do not apply".into(),
-            ))
-        }
-    };
+    let discrete = matches!(model.head, ActionHead::CategoricalArgmax { .. });
+    let n_out = output_dim(&model.head);
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut properties = Vec::new();
+    let mut queries = Vec::new();
     for (i, p) in raw.property.into_iter().enumerate() {
         let f = |x: &str| format!("property[{i}].{x}");
-        if p.action >= low.len() {
-            return Err(err(
-                &f("action"),
-                format!("is {}, but the model has {} actions", p.action, low.len()),
-            ));
-        }
-        let [lo, hi] = p.limits;
-        if !(lo.is_finite() && hi.is_finite()) || lo > hi {
-            return Err(err(
-                &f("limits"),
-                format!("is [{lo}, {hi}]: need finite low ≤ high"),
-            ));
-        }
-        let (obs_low, obs_high) = match (p.obs_low, p.obs_high, &p.box_from_log) {
-            (Some(l), Some(h), None) => (l, h),
-            (None, None, Some(log)) => {
-                let log_path = dir.join(log);
-                let log =
-                    read_log(&log_path).map_err(|e| err(&f("box_from_log"), e.to_string()))?;
-                if log.steps.is_empty() {
+        let (obs_low, obs_high) = resolve_box(
+            &err,
+            &f,
+            dir,
+            model,
+            p.obs_low,
+            p.obs_high,
+            p.box_from_log.as_deref(),
+            p.margin,
+        )?;
+        match (p.action, p.limits, p.linear, p.argmax) {
+            (Some(action), Some([lo, hi]), None, None) => {
+                if discrete {
                     return Err(err(
-                        &f("box_from_log"),
-                        format!("{} has no steps", log_path.display()),
+                        &f("limits"),
+                        "the model's actions are discrete (argmax): action limits do not apply; use argmax = K (the chosen action stays K) or linear = [...] on the logits".into(),
                     ));
                 }
-                let margin = p.margin.unwrap_or(0.1);
-                if !(margin.is_finite() && margin >= 0.0) {
-                    return Err(err(&f("margin"), format!("is {margin}, expected ≥ 0")));
+                if action >= n_out {
+                    return Err(err(
+                        &f("action"),
+                        format!("is {action}, but the model has {n_out} actions"),
+                    ));
                 }
-                let d = log.steps[0].obs.len();
-                let (mut l, mut h) = (vec![f64::INFINITY; d], vec![f64::NEG_INFINITY; d]);
-                for s in &log.steps {
-                    for (j, v) in s.obs.iter().enumerate().take(d) {
-                        l[j] = l[j].min(f64::from(*v));
-                        h[j] = h[j].max(f64::from(*v));
-                    }
+                if !(lo.is_finite() && hi.is_finite()) || lo > hi {
+                    return Err(err(
+                        &f("limits"),
+                        format!("is [{lo}, {hi}]: need finite low ≤ high"),
+                    ));
                 }
-                for j in 0..d {
-                    let pad =
-                        margin * (h[j] - l[j]).max(1e-3 * l[j].abs().max(h[j].abs()).max(1.0));
-                    l[j] -= pad;
-                    h[j] += pad;
-                }
-                (l, h)
+                properties.push(Property {
+                    name: p
+                        .name
+                        .unwrap_or_else(|| format!("action {action} in [{lo}, {hi}]")),
+                    action,
+                    low: lo as f32,
+                    high: hi as f32,
+                    obs_low,
+                    obs_high,
+                });
             }
-            (_, _, Some(_)) => {
-                return Err(err(
-                    &f("box_from_log"),
-                    "give either box_from_log or obs_low and obs_high, not both".into(),
-                ))
+            (None, None, Some(rows), None) => {
+                if rows.is_empty() {
+                    return Err(err(&f("linear"), "is empty: give at least one { c, d }".into()));
+                }
+                let mut out = Vec::new();
+                for (r, row) in rows.into_iter().enumerate() {
+                    if row.c.len() != n_out {
+                        return Err(err(
+                            &f(&format!("linear[{r}].c")),
+                            format!("has {} coefficients, but y has {n_out} values (the {})", row.c.len(), if discrete { "logits" } else { "actions" }),
+                        ));
+                    }
+                    if let Some(j) = row.c.iter().position(|v| !v.is_finite()) {
+                        return Err(err(&f(&format!("linear[{r}].c[{j}]")), format!("is {}, expected a finite number", row.c[j])));
+                    }
+                    if !row.d.is_finite() {
+                        return Err(err(&f(&format!("linear[{r}].d")), format!("is {}, expected a finite number", row.d)));
+                    }
+                    out.push((row.c, row.d));
+                }
+                let name = p.name.unwrap_or_else(|| format!("linear property {i}"));
+                queries.push(Query::all_hold(name, obs_low, obs_high, &out));
+            }
+            (None, None, None, Some(k)) => {
+                if !discrete {
+                    return Err(err(
+                        &f("argmax"),
+                        "applies to discrete (argmax) controllers; this model's actions are continuous (use action + limits, or linear)".into(),
+                    ));
+                }
+                if k >= n_out {
+                    return Err(err(&f("argmax"), format!("is {k}, but the model has {n_out} actions")));
+                }
+                let name = p.name.unwrap_or_else(|| format!("the chosen action stays {k}"));
+                queries.push(Query::argmax_stays(name, obs_low, obs_high, k, n_out));
+            }
+            (Some(_), None, None, None) | (None, Some(_), None, None) => {
+                return Err(err(&f("limits"), "give both action and limits".into()));
             }
             _ => {
                 return Err(err(
-                    &f("obs_low"),
-                    "give obs_low and obs_high (or box_from_log)".into(),
-                ))
-            }
-        };
-        for (name, v) in [("obs_low", &obs_low), ("obs_high", &obs_high)] {
-            if v.len() != model.obs_dim {
-                return Err(err(
-                    &f(name),
-                    format!(
-                        "has {} entries, but the model observes {} values: give one bound per observation, in the model's order (model.json `obs_dim` = {}), or take the box from a log with box_from_log = \"run.mcap\"",
-                        v.len(),
-                        model.obs_dim,
-                        model.obs_dim
-                    ),
-                ));
-            }
-            if let Some(j) = v.iter().position(|x| !x.is_finite()) {
-                return Err(err(
-                    &format!("{}[{j}]", f(name)),
-                    format!("is {}, expected a finite number", v[j]),
+                    &f("action"),
+                    "give exactly one of: action + limits, linear, argmax".into(),
                 ));
             }
         }
-        if let Some(j) = (0..obs_low.len()).find(|j| obs_low[*j] > obs_high[*j]) {
-            return Err(err(
-                &format!("{}[{j}]", f("obs_low")),
-                format!(
-                    "is {} > obs_high[{j}] = {}: the box is empty",
-                    obs_low[j], obs_high[j]
-                ),
-            ));
+    }
+    for (qi, q) in raw.query.into_iter().enumerate() {
+        let f = |x: &str| format!("query[{qi}].{x}");
+        let mut cases = Vec::new();
+        for (ci, c) in q.case.into_iter().enumerate() {
+            let g = |x: &str| f(&format!("case[{ci}].{x}"));
+            let (obs_low, obs_high) =
+                resolve_box(&err, &g, dir, model, Some(c.obs_low), Some(c.obs_high), None, None)?;
+            let mut clause = Vec::new();
+            for (k, q) in c.clause.into_iter().enumerate() {
+                if q.a.len() != n_out {
+                    return Err(err(&g(&format!("clause[{k}].a")), format!("has {} coefficients, but y has {n_out} values", q.a.len())));
+                }
+                if !(q.b.is_finite() && q.a.iter().all(|v| v.is_finite())) {
+                    return Err(err(&g(&format!("clause[{k}]")), "has a value that is not finite".into()));
+                }
+                clause.push(Ineq { a: q.a, b: q.b, strict: q.strict });
+            }
+            cases.push(Case { obs_low, obs_high, clause });
         }
-        properties.push(Property {
-            name: p
-                .name
-                .unwrap_or_else(|| format!("action {} in [{lo}, {hi}]", p.action)),
-            action: p.action,
-            low: lo as f32,
-            high: hi as f32,
-            obs_low,
-            obs_high,
+        queries.push(Query {
+            name: q.name.unwrap_or_else(|| format!("query {qi}")),
+            cases,
         });
     }
     Ok(Spec {
         options,
         properties,
+        queries,
     })
+}
+
+/// An observation box from `obs_low`/`obs_high` or a log, checked against the model.
+#[allow(clippy::too_many_arguments)]
+fn resolve_box(
+    err: &dyn Fn(&str, String) -> SpecError,
+    f: &dyn Fn(&str) -> String,
+    dir: &Path,
+    model: &Model,
+    obs_low: Option<Vec<f64>>,
+    obs_high: Option<Vec<f64>>,
+    box_from_log: Option<&Path>,
+    margin: Option<f64>,
+) -> Result<(Vec<f64>, Vec<f64>), SpecError> {
+    let (obs_low, obs_high) = match (obs_low, obs_high, box_from_log) {
+        (Some(l), Some(h), None) => (l, h),
+        (None, None, Some(log)) => {
+            let log_path = dir.join(log);
+            let log = read_log(&log_path).map_err(|e| err(&f("box_from_log"), e.to_string()))?;
+            if log.steps.is_empty() {
+                return Err(err(
+                    &f("box_from_log"),
+                    format!("{} has no steps", log_path.display()),
+                ));
+            }
+            let margin = margin.unwrap_or(0.1);
+            if !(margin.is_finite() && margin >= 0.0) {
+                return Err(err(&f("margin"), format!("is {margin}, expected ≥ 0")));
+            }
+            let d = log.steps[0].obs.len();
+            let (mut l, mut h) = (vec![f64::INFINITY; d], vec![f64::NEG_INFINITY; d]);
+            for s in &log.steps {
+                for (j, v) in s.obs.iter().enumerate().take(d) {
+                    l[j] = l[j].min(f64::from(*v));
+                    h[j] = h[j].max(f64::from(*v));
+                }
+            }
+            for j in 0..d {
+                let pad = margin * (h[j] - l[j]).max(1e-3 * l[j].abs().max(h[j].abs()).max(1.0));
+                l[j] -= pad;
+                h[j] += pad;
+            }
+            (l, h)
+        }
+        (_, _, Some(_)) => {
+            return Err(err(
+                &f("box_from_log"),
+                "give either box_from_log or obs_low and obs_high, not both".into(),
+            ))
+        }
+        _ => {
+            return Err(err(
+                &f("obs_low"),
+                "give obs_low and obs_high (or box_from_log)".into(),
+            ))
+        }
+    };
+    for (name, v) in [("obs_low", &obs_low), ("obs_high", &obs_high)] {
+        if v.len() != model.obs_dim {
+            return Err(err(
+                &f(name),
+                format!(
+                    "has {} entries, but the model observes {} values: give one bound per observation, in the model's order (model.json `obs_dim` = {}), or take the box from a log with box_from_log = \"run.mcap\"",
+                    v.len(),
+                    model.obs_dim,
+                    model.obs_dim
+                ),
+            ));
+        }
+        if let Some(j) = v.iter().position(|x| !x.is_finite()) {
+            return Err(err(
+                &format!("{}[{j}]", f(name)),
+                format!("is {}, expected a finite number", v[j]),
+            ));
+        }
+    }
+    if let Some(j) = (0..obs_low.len()).find(|j| obs_low[*j] > obs_high[*j]) {
+        return Err(err(
+            &format!("{}[{j}]", f("obs_low")),
+            format!(
+                "is {} > obs_high[{j}] = {}: the box is empty",
+                obs_low[j], obs_high[j]
+            ),
+        ));
+    }
+    Ok((obs_low, obs_high))
 }
