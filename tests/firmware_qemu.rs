@@ -1,4 +1,4 @@
-//! The golden controllers on a Cortex-M4F (QEMU `mps2-an386`) compute the host's bits, and their ELF has no panic machinery.
+//! The golden controllers (two trained here, two imported from PyTorch-made ONNX files) on a Cortex-M4F (QEMU `mps2-an386`) compute the host's bits, and their ELF has no panic machinery.
 //!
 //! Builds `fixtures/firmware` for `thumbv7em-none-eabihf`, runs it under QEMU
 //! with `-icount shift=0` (one instruction per virtual nanosecond), compares
@@ -57,7 +57,13 @@ fn firmware_matches_host_bits_and_has_no_panics() {
     let mut mlp_interp = Interpreter::new(&mlp_model).unwrap();
     let mut gru_interp = Interpreter::new(&gru_model).unwrap();
     let mut gru_host = fixture_gru::Controller::new();
-    let (mut n_mlp, mut n_gru) = (0, 0);
+    // Imported from PyTorch's ONNX exports (fixtures/onnx): import → no_std → M4F.
+    let onnx_mlp_model = Model::load(&support::golden_dir("onnx-mlp").join("model.json")).unwrap();
+    let onnx_gru_model = Model::load(&support::golden_dir("onnx-gru").join("model.json")).unwrap();
+    let mut onnx_mlp_interp = Interpreter::new(&onnx_mlp_model).unwrap();
+    let mut onnx_gru_interp = Interpreter::new(&onnx_gru_model).unwrap();
+    let mut onnx_gru_host = fixture_onnx_gru::Controller::new();
+    let (mut n_mlp, mut n_gru, mut n_onnx_mlp, mut n_onnx_gru) = (0, 0, 0, 0);
     for sample in &parsed.samples {
         match sample.name.as_str() {
             "mlp" => {
@@ -96,17 +102,42 @@ fn firmware_matches_host_bits_and_has_no_panics() {
                 );
                 n_gru += 1;
             }
+            "onnx-mlp" => {
+                let obs: [f32; fixture_onnx_mlp::OBS_DIM] = sample.obs.clone().try_into().unwrap();
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+                let firmware = bits(&sample.action);
+                let host = bits(&fixture_onnx_mlp::Controller::new().act(&obs));
+                let interp = bits(&onnx_mlp_interp.act(&obs).unwrap().to_vec());
+                assert_eq!(firmware, host, "onnx-mlp {sample:?}");
+                assert_eq!(firmware, interp, "onnx-mlp {sample:?}");
+                n_onnx_mlp += 1;
+            }
+            "onnx-gru" => {
+                if sample.after_reset {
+                    onnx_gru_host.reset();
+                    onnx_gru_interp.reset();
+                }
+                let obs: [f32; fixture_onnx_gru::OBS_DIM] = sample.obs.clone().try_into().unwrap();
+                let firmware = sample.action[0] as usize;
+                assert_eq!(firmware, onnx_gru_host.act(&obs), "onnx-gru {sample:?}");
+                assert_eq!(
+                    Action::Discrete(firmware),
+                    onnx_gru_interp.act(&obs).unwrap(),
+                    "onnx-gru {sample:?}"
+                );
+                n_onnx_gru += 1;
+            }
             other => panic!("unexpected record {other}"),
         }
     }
     assert!(
-        n_mlp >= 20 && n_gru >= 20,
-        "compared {n_mlp} mlp and {n_gru} gru steps"
+        n_mlp >= 20 && n_gru >= 20 && n_onnx_mlp >= 20 && n_onnx_gru >= 20,
+        "compared {n_mlp} mlp, {n_gru} gru, {n_onnx_mlp} onnx-mlp and {n_onnx_gru} onnx-gru steps"
     );
     assert_eq!(
         parsed.samples.iter().filter(|s| s.after_reset).count(),
-        3,
-        "the gru is reset every 8 of its 24 steps"
+        6,
+        "each gru is reset every 8 of its 24 steps"
     );
 
     // 2. Instructions per inference, from SysTick calibrated in the same run.
@@ -116,7 +147,12 @@ fn firmware_matches_host_bits_and_has_no_panics() {
         "expected 40 instructions per 25 MHz tick with -icount shift=0, got {per_tick}"
     );
     let mut figures = format!("instructions per SysTick tick (calibrated): {per_tick:.2}\n");
-    for (name, macs) in [("mlp", fixture_mlp::MACS), ("gru", fixture_gru::MACS)] {
+    for (name, macs) in [
+        ("mlp", fixture_mlp::MACS),
+        ("gru", fixture_gru::MACS),
+        ("onnx-mlp", fixture_onnx_mlp::MACS),
+        ("onnx-gru", fixture_onnx_gru::MACS),
+    ] {
         let per_inference = parsed.instructions(name).expect("timing line");
         let per_mac = per_inference / macs as f64;
         figures += &format!(
@@ -150,17 +186,24 @@ fn firmware_matches_host_bits_and_has_no_panics() {
         text + rodata + data
     );
     figures += &format!(
-        "export report: mlp weights {} B, RAM {} B; gru weights {} B, RAM {} B (weights sum {} B)\n",
+        "export report: mlp weights {} B, RAM {} B; gru weights {} B, RAM {} B; onnx-mlp weights {} B, RAM {} B; onnx-gru weights {} B, RAM {} B\n",
         fixture_mlp::WEIGHT_BYTES,
         fixture_mlp::RAM_BYTES,
         fixture_gru::WEIGHT_BYTES,
         fixture_gru::RAM_BYTES,
-        fixture_mlp::WEIGHT_BYTES + fixture_gru::WEIGHT_BYTES
+        fixture_onnx_mlp::WEIGHT_BYTES,
+        fixture_onnx_mlp::RAM_BYTES,
+        fixture_onnx_gru::WEIGHT_BYTES,
+        fixture_onnx_gru::RAM_BYTES,
     );
     // Weights are `static`s in flash; LLVM moves small ones (normaliser,
     // limits, alphas) into literal pools in .text, so compare with all of flash.
     assert!(
-        (text + rodata) as usize >= fixture_mlp::WEIGHT_BYTES + fixture_gru::WEIGHT_BYTES,
+        (text + rodata) as usize
+            >= fixture_mlp::WEIGHT_BYTES
+                + fixture_gru::WEIGHT_BYTES
+                + fixture_onnx_mlp::WEIGHT_BYTES
+                + fixture_onnx_gru::WEIGHT_BYTES,
         "{figures}"
     );
     print!("{figures}");

@@ -58,6 +58,47 @@ fn golden_fixtures_are_current() {
     );
 }
 
+/// The PyTorch-made ONNX actors (`fixtures/onnx/make_fixtures.py`) as
+/// imported by `gpo import onnx`, and the crates generated from them (run on
+/// the Cortex-M4F by `tests/firmware_qemu.rs`).
+#[test]
+fn imported_onnx_goldens_are_current() {
+    use gpo_export::onnx::import::{import_file, HeadChoice, ImportOptions};
+    let mut stale = vec![];
+    let cases = [
+        (
+            "onnx-mlp",
+            "onnx/mlp_actor.onnx",
+            HeadChoice::Tanh {
+                low: vec![-2.0],
+                high: vec![2.0],
+            },
+        ),
+        ("onnx-gru", "onnx/gru_actor.onnx", HeadChoice::Argmax),
+    ];
+    for (name, file, head) in cases {
+        let opts = ImportOptions {
+            head,
+            ..Default::default()
+        };
+        let (model, _) = import_file(&support::fixture(file), &opts).unwrap();
+        let opts = CodegenOptions {
+            crate_name: format!("fixture-{name}"),
+            runtime: RuntimeDep::Path("../../../runtime_nostd".into()),
+        };
+        let generated = codegen::generate(&model, &opts).unwrap();
+        let dir = support::golden_dir(name);
+        for (rel, bytes) in &generated.files {
+            check_or_update(&dir.join(rel), bytes, &mut stale);
+        }
+    }
+    assert!(
+        stale.is_empty(),
+        "imported goldens differ from what import and codegen produce now:\n  {}\nrerun with UPDATE_GOLDEN=1 and review the diff",
+        stale.join("\n  ")
+    );
+}
+
 #[test]
 fn codegen_is_deterministic() {
     let model = freeze::freeze(&support::mlp_checkpoint(), "00").unwrap();

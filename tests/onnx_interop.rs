@@ -96,7 +96,13 @@ fn ours(model: &Model, steps: &Steps) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
 
 /// tract on an ONNX file: the named output per step, recurrent state carried
 /// from `state_out[k]` to `state_in[k]`.
-fn tract(path: &Path, output: &str, state_in: &[&str], state_out: &[&str], steps: &Steps) -> Vec<Vec<f32>> {
+fn tract(
+    path: &Path,
+    output: &str,
+    state_in: &[&str],
+    state_out: &[&str],
+    steps: &Steps,
+) -> Vec<Vec<f32>> {
     let mut outputs = vec![output.to_string()];
     outputs.extend(state_out.iter().map(|s| s.to_string()));
     let model = tract_onnx::onnx()
@@ -109,7 +115,15 @@ fn tract(path: &Path, output: &str, state_in: &[&str], state_out: &[&str], steps
         .into_runnable()
         .unwrap();
     let hidden: Vec<usize> = (0..state_in.len())
-        .map(|k| model.model().output_fact(1 + k).unwrap().shape.as_concrete().unwrap()[2])
+        .map(|k| {
+            model
+                .model()
+                .output_fact(1 + k)
+                .unwrap()
+                .shape
+                .as_concrete()
+                .unwrap()[2]
+        })
         .collect();
     let mut h: Vec<Vec<f32>> = hidden.iter().map(|n| vec![0.0; *n]).collect();
     let mut out = Vec::new();
@@ -122,9 +136,21 @@ fn tract(path: &Path, output: &str, state_in: &[&str], state_out: &[&str], steps
             inputs.push(Tensor::from_shape(&[1, 1, v.len()], v).unwrap().into());
         }
         let res = model.run(inputs).unwrap();
-        out.push(res[0].to_array_view::<f32>().unwrap().iter().copied().collect());
+        out.push(
+            res[0]
+                .to_array_view::<f32>()
+                .unwrap()
+                .iter()
+                .copied()
+                .collect(),
+        );
         for (k, v) in h.iter_mut().enumerate() {
-            *v = res[1 + k].to_array_view::<f32>().unwrap().iter().copied().collect();
+            *v = res[1 + k]
+                .to_array_view::<f32>()
+                .unwrap()
+                .iter()
+                .copied()
+                .collect();
         }
     }
     out
@@ -142,7 +168,11 @@ fn onnxruntime(path: &Path, output: &str, steps: &Steps) -> Option<Vec<Vec<f32>>
         .collect();
     std::fs::write(&json, serde_json::to_string(&doc).unwrap()).unwrap();
     let script = support::root().join("tests/support/ort_run.py");
-    let out = support::python(&script, &[path, Path::new(output), &json], "onnxruntime numpy")?;
+    let out = support::python(
+        &script,
+        &[path, Path::new(output), &json],
+        "onnxruntime numpy",
+    )?;
     Some(serde_json::from_slice(&out).unwrap())
 }
 
@@ -232,26 +262,76 @@ fn model_json_to_onnx_and_back_is_bit_exact() {
     let dir = tempfile::tempdir().unwrap();
     let (lo, hi) = limits(2);
     let mut models = vec![
-        ("tanh head", synthetic(Layer::Tanh, ActionHead::TanhGaussianMean { low: lo.clone(), high: hi.clone() }, 1)),
-        ("clip head", synthetic(Layer::Elu { alpha: 0.7 }, ActionHead::GaussianMean { low: lo, high: hi }, 2)),
-        ("argmax head", synthetic(Layer::LeakyRelu { alpha: 0.05 }, ActionHead::CategoricalArgmax { actions: 4 }, 3)),
-        ("identity head", synthetic(Layer::Sigmoid, ActionHead::Identity { outputs: 3 }, 4)),
-        ("silu", synthetic(Layer::Silu, ActionHead::Identity { outputs: 2 }, 5)),
-        ("relu + identity layer", synthetic(Layer::Relu, ActionHead::Identity { outputs: 2 }, 6)),
-        ("gru", synthetic_gru(ActionHead::CategoricalArgmax { actions: 3 }, 7)),
+        (
+            "tanh head",
+            synthetic(
+                Layer::Tanh,
+                ActionHead::TanhGaussianMean {
+                    low: lo.clone(),
+                    high: hi.clone(),
+                },
+                1,
+            ),
+        ),
+        (
+            "clip head",
+            synthetic(
+                Layer::Elu { alpha: 0.7 },
+                ActionHead::GaussianMean { low: lo, high: hi },
+                2,
+            ),
+        ),
+        (
+            "argmax head",
+            synthetic(
+                Layer::LeakyRelu { alpha: 0.05 },
+                ActionHead::CategoricalArgmax { actions: 4 },
+                3,
+            ),
+        ),
+        (
+            "identity head",
+            synthetic(Layer::Sigmoid, ActionHead::Identity { outputs: 3 }, 4),
+        ),
+        (
+            "silu",
+            synthetic(Layer::Silu, ActionHead::Identity { outputs: 2 }, 5),
+        ),
+        (
+            "relu + identity layer",
+            synthetic(Layer::Relu, ActionHead::Identity { outputs: 2 }, 6),
+        ),
+        (
+            "gru",
+            synthetic_gru(ActionHead::CategoricalArgmax { actions: 3 }, 7),
+        ),
     ];
-    if let Some((_, m)) = models.iter_mut().find(|(n, _)| *n == "relu + identity layer") {
+    if let Some((_, m)) = models
+        .iter_mut()
+        .find(|(n, _)| *n == "relu + identity layer")
+    {
         m.layers.insert(3, Layer::Identity);
     }
     for name in ["mlp", "gru"] {
-        models.push(("golden", Model::load(&support::golden_dir(name).join("model.json")).unwrap()));
+        models.push((
+            "golden",
+            Model::load(&support::golden_dir(name).join("model.json")).unwrap(),
+        ));
     }
     for (i, (name, m)) in models.iter().enumerate() {
         let p = write_onnx(m, dir.path(), &format!("m{i}"));
         let (back, _) = import_file(&p, &ImportOptions::default()).unwrap();
-        assert_eq!(back.to_bytes().unwrap(), m.to_bytes().unwrap(), "{name}: model.json → ONNX → model.json changed");
+        assert_eq!(
+            back.to_bytes().unwrap(),
+            m.to_bytes().unwrap(),
+            "{name}: model.json → ONNX → model.json changed"
+        );
         // And the ONNX bytes themselves are reproducible.
-        assert_eq!(write::to_bytes(&back).unwrap(), std::fs::read(&p).unwrap(), "{name}");
+        assert_eq!(
+            write::to_bytes(&back).unwrap(),
+            std::fs::read(&p).unwrap(),
+            "{name}"
+        );
     }
 }
 
@@ -260,27 +340,84 @@ fn exported_models_agree_with_tract_and_onnxruntime() {
     let dir = tempfile::tempdir().unwrap();
     let (lo, hi) = limits(2);
     let cases: Vec<(&str, Model)> = vec![
-        ("relu", synthetic(Layer::Relu, ActionHead::GaussianMean { low: lo.clone(), high: hi.clone() }, 11)),
-        ("leaky_relu", synthetic(Layer::LeakyRelu { alpha: 0.01 }, ActionHead::CategoricalArgmax { actions: 4 }, 12)),
-        ("tanh", synthetic(Layer::Tanh, ActionHead::TanhGaussianMean { low: lo.clone(), high: hi.clone() }, 13)),
-        ("sigmoid", synthetic(Layer::Sigmoid, ActionHead::Identity { outputs: 2 }, 14)),
-        ("silu", synthetic(Layer::Silu, ActionHead::Identity { outputs: 2 }, 15)),
-        ("elu", synthetic(Layer::Elu { alpha: 1.0 }, ActionHead::Identity { outputs: 2 }, 16)),
-        ("gru", synthetic_gru(ActionHead::Identity { outputs: 3 }, 17)),
-        ("golden mlp", Model::load(&support::golden_dir("mlp").join("model.json")).unwrap()),
-        ("golden gru", Model::load(&support::golden_dir("gru").join("model.json")).unwrap()),
+        (
+            "relu",
+            synthetic(
+                Layer::Relu,
+                ActionHead::GaussianMean {
+                    low: lo.clone(),
+                    high: hi.clone(),
+                },
+                11,
+            ),
+        ),
+        (
+            "leaky_relu",
+            synthetic(
+                Layer::LeakyRelu { alpha: 0.01 },
+                ActionHead::CategoricalArgmax { actions: 4 },
+                12,
+            ),
+        ),
+        (
+            "tanh",
+            synthetic(
+                Layer::Tanh,
+                ActionHead::TanhGaussianMean {
+                    low: lo.clone(),
+                    high: hi.clone(),
+                },
+                13,
+            ),
+        ),
+        (
+            "sigmoid",
+            synthetic(Layer::Sigmoid, ActionHead::Identity { outputs: 2 }, 14),
+        ),
+        (
+            "silu",
+            synthetic(Layer::Silu, ActionHead::Identity { outputs: 2 }, 15),
+        ),
+        (
+            "elu",
+            synthetic(
+                Layer::Elu { alpha: 1.0 },
+                ActionHead::Identity { outputs: 2 },
+                16,
+            ),
+        ),
+        (
+            "gru",
+            synthetic_gru(ActionHead::Identity { outputs: 3 }, 17),
+        ),
+        (
+            "golden mlp",
+            Model::load(&support::golden_dir("mlp").join("model.json")).unwrap(),
+        ),
+        (
+            "golden gru",
+            Model::load(&support::golden_dir("gru").join("model.json")).unwrap(),
+        ),
     ];
     let mut table = BTreeMap::new();
     for (name, model) in &cases {
         let path = write_onnx(model, dir.path(), &name.replace(' ', "_"));
         let steps = random_steps(model.obs_dim, 48, 99);
         let (heads, actions) = ours(model, &steps);
-        let recurrent = model.layers.iter().filter(|l| l.gru_hidden().is_some()).count();
+        let recurrent = model
+            .layers
+            .iter()
+            .filter(|l| l.gru_hidden().is_some())
+            .count();
         let ins: Vec<String> = (0..recurrent).map(|k| format!("h_in_{k}")).collect();
         let outs: Vec<String> = (0..recurrent).map(|k| format!("h_out_{k}")).collect();
         let ins: Vec<&str> = ins.iter().map(String::as_str).collect();
         let outs: Vec<&str> = outs.iter().map(String::as_str).collect();
-        let family = match model.layers.iter().find_map(|l| l.activation().map(|_| l.type_name())) {
+        let family = match model
+            .layers
+            .iter()
+            .find_map(|l| l.activation().map(|_| l.type_name()))
+        {
             _ if name.contains("gru") => "gru",
             Some(f) => f,
             None => "relu",
@@ -297,15 +434,26 @@ fn exported_models_agree_with_tract_and_onnxruntime() {
             );
             table.insert((name.to_string(), runtime.to_string()), a);
         };
-        agree("tract", tract(&path, "head_input", &ins, &outs, &steps), &heads);
+        agree(
+            "tract",
+            tract(&path, "head_input", &ins, &outs, &steps),
+            &heads,
+        );
         if !matches!(model.head, ActionHead::CategoricalArgmax { .. }) {
-            agree("tract (action)", tract(&path, "action", &ins, &outs, &steps), &actions);
+            agree(
+                "tract (action)",
+                tract(&path, "action", &ins, &outs, &steps),
+                &actions,
+            );
         }
         if let Some(o) = onnxruntime(&path, "head_input", &steps) {
             agree("onnxruntime", o, &heads);
         }
     }
-    report("exported by gpo (head input; action where continuous)", &table);
+    report(
+        "exported by gpo (head input; action where continuous)",
+        &table,
+    );
 }
 
 #[test]
@@ -316,28 +464,48 @@ fn pytorch_actors_import_and_agree_with_torch_tract_and_onnxruntime() {
         ("gru_actor", "logits", (vec!["h_in"], vec!["h_out"])),
     ] {
         let path = support::fixture(&format!("onnx/{file}.onnx"));
-        let opts = ImportOptions { head: HeadChoice::Identity, ..Default::default() };
+        let opts = ImportOptions {
+            head: HeadChoice::Identity,
+            ..Default::default()
+        };
         let (model, report) = import_file(&path, &opts).unwrap();
         assert_eq!(report.output, outputs);
         let expected: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(support::fixture(&format!("onnx/{file}.expected.json"))).unwrap(),
+            &std::fs::read_to_string(support::fixture(&format!("onnx/{file}.expected.json")))
+                .unwrap(),
         )
         .unwrap();
         let json_steps = expected["steps"].as_array().unwrap();
-        let f32s = |v: &serde_json::Value| -> Vec<f32> { v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect() };
+        let f32s = |v: &serde_json::Value| -> Vec<f32> {
+            v.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap() as f32)
+                .collect()
+        };
         let steps = Steps {
-            reset: json_steps.iter().map(|s| s["reset"].as_bool().unwrap_or(false)).collect(),
+            reset: json_steps
+                .iter()
+                .map(|s| s["reset"].as_bool().unwrap_or(false))
+                .collect(),
             obs: json_steps.iter().map(|s| f32s(&s["obs"])).collect(),
         };
         let torch: Vec<Vec<f32>> = json_steps.iter().map(|s| f32s(&s["output"])).collect();
         let (heads, _) = ours(&model, &steps);
-        let family = if file.starts_with("gru") { "gru" } else { "tanh" };
+        let family = if file.starts_with("gru") {
+            "gru"
+        } else {
+            "tanh"
+        };
         let mut agree = |runtime: &str, theirs: Vec<Vec<f32>>| {
             let mut a = Agreement::default();
             for (x, y) in heads.iter().zip(&theirs) {
                 a.add(x, y);
             }
-            assert!(a.max_ulps <= tolerance(family), "{file} vs {runtime}: {a:?}");
+            assert!(
+                a.max_ulps <= tolerance(family),
+                "{file} vs {runtime}: {a:?}"
+            );
             table.insert((file.to_string(), runtime.to_string()), a);
         };
         agree("torch (fixture)", torch);
@@ -352,17 +520,29 @@ fn pytorch_actors_import_and_agree_with_torch_tract_and_onnxruntime() {
 fn report(title: &str, table: &BTreeMap<(String, String), Agreement>) {
     let mut s = format!("{title}\n| model | runtime | values | max abs diff | max ULPs (scale ≥ 1) |\n|---|---|---:|---:|---:|\n");
     for ((m, r), a) in table {
-        s += &format!("| {m} | {r} | {} | {:.3e} | {:.1} |\n", a.values, a.max_abs, a.max_ulps);
+        s += &format!(
+            "| {m} | {r} | {} | {:.3e} | {:.1} |\n",
+            a.values, a.max_abs, a.max_ulps
+        );
     }
     print!("{s}");
     let path = support::root().join("target/onnx-agreement.txt");
     let old = std::fs::read_to_string(&path).unwrap_or_default();
-    let kept: String = old.split("\n\n").filter(|b| !b.starts_with(title) && !b.trim().is_empty()).map(|b| format!("{b}\n\n")).collect();
+    let kept: String = old
+        .split("\n\n")
+        .filter(|b| !b.starts_with(title) && !b.trim().is_empty())
+        .map(|b| format!("{b}\n\n"))
+        .collect();
     std::fs::write(&path, format!("{kept}{s}\n")).unwrap();
 }
 
 fn fixture_proto(name: &str) -> proto::ModelProto {
-    proto::ModelProto::decode(std::fs::read(support::fixture(&format!("onnx/{name}.onnx"))).unwrap().as_slice()).unwrap()
+    proto::ModelProto::decode(
+        std::fs::read(support::fixture(&format!("onnx/{name}.onnx")))
+            .unwrap()
+            .as_slice(),
+    )
+    .unwrap()
 }
 
 fn import_err(m: &proto::ModelProto, opts: &ImportOptions) -> String {
@@ -379,30 +559,73 @@ fn unsupported_graphs_are_refused_naming_the_node() {
     let mut m = fixture_proto("gru_actor");
     let g = m.graph.as_mut().unwrap();
     let gru = g.node.iter_mut().find(|n| n.op_type == "GRU").unwrap();
-    gru.attribute.iter_mut().find(|a| a.name == "linear_before_reset").unwrap().i = 0;
+    gru.attribute
+        .iter_mut()
+        .find(|a| a.name == "linear_before_reset")
+        .unwrap()
+        .i = 0;
     let e = import_err(&m, &d);
-    assert!(e.contains("bad.onnx") && e.contains("(GRU), attribute linear_before_reset") && e.contains("is 0"), "{e}");
+    assert!(
+        e.contains("bad.onnx")
+            && e.contains("(GRU), attribute linear_before_reset")
+            && e.contains("is 0"),
+        "{e}"
+    );
 
     // No initial state input.
     let mut m = fixture_proto("gru_actor");
-    let gru = m.graph.as_mut().unwrap().node.iter_mut().find(|n| n.op_type == "GRU").unwrap();
+    let gru = m
+        .graph
+        .as_mut()
+        .unwrap()
+        .node
+        .iter_mut()
+        .find(|n| n.op_type == "GRU")
+        .unwrap();
     gru.input.truncate(4);
     let e = import_err(&m, &d);
     assert!(e.contains("no initial_h"), "{e}");
 
     // An operator we do not have.
     let mut m = fixture_proto("mlp_actor");
-    m.graph.as_mut().unwrap().node.iter_mut().find(|n| n.op_type == "Elu").unwrap().op_type = "Cos".into();
+    m.graph
+        .as_mut()
+        .unwrap()
+        .node
+        .iter_mut()
+        .find(|n| n.op_type == "Elu")
+        .unwrap()
+        .op_type = "Cos".into();
     let e = import_err(&m, &d);
-    assert!(e.contains("\"/body/body.1/Elu\" (Cos)") && e.contains("operator Cos is not supported") && e.contains("Gemm"), "{e}");
+    assert!(
+        e.contains("\"/body/body.1/Elu\" (Cos)")
+            && e.contains("operator Cos is not supported")
+            && e.contains("Gemm"),
+        "{e}"
+    );
 
     // Softplus on the action path (the std output chosen as the action).
     let m = fixture_proto("mlp_actor");
-    let e = import_err(&m, &ImportOptions { output: Some("std".into()), ..Default::default() });
+    let e = import_err(
+        &m,
+        &ImportOptions {
+            output: Some("std".into()),
+            ..Default::default()
+        },
+    );
     assert!(e.contains("(Softplus)") && e.contains("std head"), "{e}");
 
     // A head with the wrong number of limits.
-    let e = import_err(&m, &ImportOptions { head: HeadChoice::Tanh { low: vec![-1.0; 3], high: vec![1.0; 3] }, ..Default::default() });
+    let e = import_err(
+        &m,
+        &ImportOptions {
+            head: HeadChoice::Tanh {
+                low: vec![-1.0; 3],
+                high: vec![1.0; 3],
+            },
+            ..Default::default()
+        },
+    );
     assert!(e.contains("--low/--high") && e.contains("2 outputs"), "{e}");
 
     // Not ONNX at all.
@@ -419,23 +642,62 @@ fn cli_imports_onnx_and_nnet_and_exports_onnx() {
     let out = dir.path().join("model.json");
     let onnx = support::fixture("onnx/mlp_actor.onnx");
     let (code, stdout, stderr) = support::gpo(&[
-        "import", "onnx", onnx.to_str().unwrap(), "--out", out.to_str().unwrap(), "--head", "tanh", "--low", "-2", "--high", "2",
+        "import",
+        "onnx",
+        onnx.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--head",
+        "tanh",
+        "--low",
+        "-2",
+        "--high",
+        "2",
     ]);
     assert_eq!(code, 0, "{stderr}");
-    assert!(stdout.contains("ignored (not on the path to the action)") && stdout.contains("Softplus"), "{stdout}");
+    assert!(
+        stdout.contains("ignored (not on the path to the action)") && stdout.contains("Softplus"),
+        "{stdout}"
+    );
     let m = Model::load(&out).unwrap();
-    assert_eq!(m.head, ActionHead::TanhGaussianMean { low: vec![-2.0; 2], high: vec![2.0; 2] });
+    assert_eq!(
+        m.head,
+        ActionHead::TanhGaussianMean {
+            low: vec![-2.0; 2],
+            high: vec![2.0; 2]
+        }
+    );
     // Existing output is kept without --force.
-    let (code, _, stderr) = support::gpo(&["import", "onnx", onnx.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let (code, _, stderr) = support::gpo(&[
+        "import",
+        "onnx",
+        onnx.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_ne!(code, 0);
     assert!(stderr.contains("already exists"), "{stderr}");
     // --head tanh without limits.
-    let (code, _, stderr) = support::gpo(&["import", "onnx", onnx.to_str().unwrap(), "--out", dir.path().join("x.json").to_str().unwrap(), "--head", "tanh"]);
+    let (code, _, stderr) = support::gpo(&[
+        "import",
+        "onnx",
+        onnx.to_str().unwrap(),
+        "--out",
+        dir.path().join("x.json").to_str().unwrap(),
+        "--head",
+        "tanh",
+    ]);
     assert_ne!(code, 0);
     assert!(stderr.contains("--low and --high"), "{stderr}");
 
     let back = dir.path().join("back.onnx");
-    let (code, stdout, stderr) = support::gpo(&["export", "--model", out.to_str().unwrap(), "--onnx", back.to_str().unwrap()]);
+    let (code, stdout, stderr) = support::gpo(&[
+        "export",
+        "--model",
+        out.to_str().unwrap(),
+        "--onnx",
+        back.to_str().unwrap(),
+    ]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("ONNX opset 13"), "{stdout}");
     let (again, _) = import_file(&back, &ImportOptions::default()).unwrap();
@@ -443,7 +705,13 @@ fn cli_imports_onnx_and_nnet_and_exports_onnx() {
 
     let nnet_out = dir.path().join("nnet.json");
     let nnet = support::fixture("onnx/small.nnet");
-    let (code, stdout, stderr) = support::gpo(&["import", "nnet", nnet.to_str().unwrap(), "--out", nnet_out.to_str().unwrap()]);
+    let (code, stdout, stderr) = support::gpo(&[
+        "import",
+        "nnet",
+        nnet.to_str().unwrap(),
+        "--out",
+        nnet_out.to_str().unwrap(),
+    ]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("obs_low = [-1.0, -1.0, -1.0]"), "{stdout}");
     let m = Model::load(&nnet_out).unwrap();
@@ -457,7 +725,12 @@ fn nnet_import_agrees_with_an_f64_reading_of_the_file() {
     let rows: Vec<Vec<f64>> = text
         .lines()
         .filter(|l| !l.starts_with("//") && !l.trim().is_empty())
-        .map(|l| l.split(',').filter(|s| !s.trim().is_empty()).map(|s| s.trim().parse().unwrap()).collect())
+        .map(|l| {
+            l.split(',')
+                .filter(|s| !s.trim().is_empty())
+                .map(|s| s.trim().parse().unwrap())
+                .collect()
+        })
         .collect();
     let sizes: Vec<usize> = rows[1].iter().map(|v| *v as usize).collect();
     let (mean, range) = (&rows[5], &rows[6]);
@@ -466,7 +739,11 @@ fn nnet_import_agrees_with_an_f64_reading_of_the_file() {
     let steps = random_steps(3, 32, 5);
     let mut a = Agreement::default();
     for o in &steps.obs {
-        let mut x: Vec<f64> = o.iter().enumerate().map(|(i, v)| (f64::from(*v) - mean[i]) / range[i]).collect();
+        let mut x: Vec<f64> = o
+            .iter()
+            .enumerate()
+            .map(|(i, v)| (f64::from(*v) - mean[i]) / range[i])
+            .collect();
         let mut at = 7;
         for k in 0..sizes.len() - 1 {
             let (cols, n) = (sizes[k], sizes[k + 1]);
@@ -476,7 +753,11 @@ fn nnet_import_agrees_with_an_f64_reading_of_the_file() {
             x = (0..n)
                 .map(|r| {
                     let v: f64 = b[r][0] + (0..cols).map(|c| w[r][c] * x[c]).sum::<f64>();
-                    if k + 2 < sizes.len() { v.max(0.0) } else { v }
+                    if k + 2 < sizes.len() {
+                        v.max(0.0)
+                    } else {
+                        v
+                    }
                 })
                 .collect();
         }

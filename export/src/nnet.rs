@@ -55,9 +55,12 @@ pub fn parse(text: &str, path: &Path, sha256: &str) -> Result<(Model, NnetBox), 
         .filter(|(_, l)| !l.is_empty() && !l.starts_with("//"));
     let mut last_line = 0;
     let mut row = |want: Option<usize>, what: &str| -> Result<(usize, Vec<f64>), ImportError> {
-        let (n, l) = lines
-            .next()
-            .ok_or_else(|| err(last_line + 1, format!("the file ends where {what} should be")))?;
+        let (n, l) = lines.next().ok_or_else(|| {
+            err(
+                last_line + 1,
+                format!("the file ends where {what} should be"),
+            )
+        })?;
         last_line = n;
         let v: Vec<f64> = l
             .split(',')
@@ -83,7 +86,10 @@ pub fn parse(text: &str, path: &Path, sha256: &str) -> Result<(Model, NnetBox), 
         if x >= 1.0 && x.fract() == 0.0 && x < 1e7 {
             Ok(x as usize)
         } else {
-            Err(err(n, format!("{what} is {x}, expected a positive whole number")))
+            Err(err(
+                n,
+                format!("{what} is {x}, expected a positive whole number"),
+            ))
         }
     };
     let layers = count(head[0], "the layer count")?;
@@ -137,7 +143,11 @@ pub fn parse(text: &str, path: &Path, sha256: &str) -> Result<(Model, NnetBox), 
     if out_mean != 0.0 || out_range != 1.0 {
         net.push(Layer::Dense {
             weight: (0..outputs)
-                .map(|i| (0..outputs).map(|j| if i == j { out_range } else { 0.0 }).collect())
+                .map(|i| {
+                    (0..outputs)
+                        .map(|j| if i == j { out_range } else { 0.0 })
+                        .collect()
+                })
                 .collect(),
             bias: vec![out_mean; outputs],
         });
@@ -194,13 +204,19 @@ mod tests {
     #[test]
     fn malformed_files_name_the_line() {
         let bad = SMALL.replace("0.5,0.5,\n", "0.5,x,\n");
-        let e = parse(&bad, Path::new("t.nnet"), "00").unwrap_err().to_string();
+        let e = parse(&bad, Path::new("t.nnet"), "00")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("t.nnet: line 10") && e.contains("\"x\""), "{e}");
         let short = &SMALL[..SMALL.len() - 5];
-        let e = parse(short, Path::new("t.nnet"), "00").unwrap_err().to_string();
+        let e = parse(short, Path::new("t.nnet"), "00")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("ends where layer 1"), "{e}");
         let zero = SMALL.replace("2.0,4.0,3.0", "2.0,0,3.0");
-        let e = parse(&zero, Path::new("t.nnet"), "00").unwrap_err().to_string();
+        let e = parse(&zero, Path::new("t.nnet"), "00")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("range 1 is 0"), "{e}");
     }
 }

@@ -49,10 +49,20 @@ pub struct OnnxArgs {
     #[arg(long, value_enum, default_value_t = Head::Auto)]
     head: Head,
     /// Lower actuator limits for --head tanh|clip: one value, or one per action, comma-separated.
-    #[arg(long, value_name = "LIST", value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "LIST",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
     low: Option<Vec<f32>>,
     /// Upper actuator limits for --head tanh|clip.
-    #[arg(long, value_name = "LIST", value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "LIST",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
     high: Option<Vec<f32>>,
     /// The observation input (default: the first graph input that is not a GRU state).
     #[arg(long, value_name = "NAME")]
@@ -154,7 +164,10 @@ fn onnx(a: &OnnxArgs) -> Result<ExitCode> {
         );
     }
     if !report.ignored.is_empty() {
-        say!("ignored (not on the path to the action): {}", report.ignored.join(", "));
+        say!(
+            "ignored (not on the path to the action): {}",
+            report.ignored.join(", ")
+        );
     }
     for n in &report.notes {
         say!("note: {n}");

@@ -31,7 +31,12 @@ pub struct BoundsArgs {
     #[arg(long, value_name = "FILE")]
     model: PathBuf,
     /// The properties (see `gpo-verify`'s `bounds::spec` for the format).
-    #[arg(long, value_name = "FILE", required_unless_present = "vnnlib", conflicts_with = "vnnlib")]
+    #[arg(
+        long,
+        value_name = "FILE",
+        required_unless_present = "vnnlib",
+        conflicts_with = "vnnlib"
+    )]
     spec: Option<PathBuf>,
     /// A VNNLIB property instead of a spec: answers sat (with a counterexample), unsat or unknown.
     #[arg(long, value_name = "FILE")]

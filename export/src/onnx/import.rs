@@ -96,7 +96,10 @@ pub struct ImportReport {
 }
 
 /// Reads `path` and imports it.
-pub fn import_file(path: &Path, opts: &ImportOptions) -> Result<(Model, ImportReport), ImportError> {
+pub fn import_file(
+    path: &Path,
+    opts: &ImportOptions,
+) -> Result<(Model, ImportReport), ImportError> {
     let proto = read_proto(path)?;
     let bytes = std::fs::read(path).map_err(|source| ImportError::Io {
         path: path.to_path_buf(),
@@ -170,8 +173,7 @@ fn broadcast(c: &[f32], n: usize) -> Option<Vec<f32>> {
 fn fold_constants(ctx: &Ctx<'_>, g: &GraphProto) -> Result<HashMap<String, Const>, ImportError> {
     let mut consts = HashMap::new();
     for t in &g.initializer {
-        let c = decode_tensor(t)
-            .map_err(|r| ctx.err(format!("initializer {:?}", t.name), r))?;
+        let c = decode_tensor(t).map_err(|r| ctx.err(format!("initializer {:?}", t.name), r))?;
         consts.insert(t.name.clone(), c);
     }
     for (i, n) in g.node.iter().enumerate() {
@@ -194,14 +196,22 @@ fn fold_constants(ctx: &Ctx<'_>, g: &GraphProto) -> Result<HashMap<String, Const
                     values: Values::I64(a.ints.clone()),
                 }
             } else {
-                return Err(ctx.err(label(), "a Constant without a value, value_float(s) or value_int(s) attribute"));
+                return Err(ctx.err(
+                    label(),
+                    "a Constant without a value, value_float(s) or value_int(s) attribute",
+                ));
             };
             if let Some(o) = n.output.first() {
                 consts.insert(o.clone(), c);
             }
             continue;
         }
-        let ins: Vec<&str> = n.input.iter().map(String::as_str).filter(|s| !s.is_empty()).collect();
+        let ins: Vec<&str> = n
+            .input
+            .iter()
+            .map(String::as_str)
+            .filter(|s| !s.is_empty())
+            .collect();
         if ins.is_empty() || !ins.iter().all(|s| consts.contains_key(*s)) {
             continue;
         }
@@ -252,7 +262,10 @@ fn fold_constants(ctx: &Ctx<'_>, g: &GraphProto) -> Result<HashMap<String, Const
                                 } else {
                                     b.dims.clone()
                                 };
-                                Some(Const::f32(dims, x.iter().zip(&y).map(|(p, q)| f(*p, *q)).collect()))
+                                Some(Const::f32(
+                                    dims,
+                                    x.iter().zip(&y).map(|(p, q)| f(*p, *q)).collect(),
+                                ))
                             }
                             _ => None,
                         }
@@ -318,7 +331,10 @@ pub fn import(
         if o.version < 7 {
             return Err(ctx.err(
                 "opset_import",
-                format!("opset {} is older than 7, which this importer reads", o.version),
+                format!(
+                    "opset {} is older than 7, which this importer reads",
+                    o.version
+                ),
             ));
         }
     }
@@ -341,19 +357,19 @@ pub fn import(
         .filter(|s| !s.is_empty())
         .collect();
     let input = match &opts.input {
-        Some(name) => g
-            .input
-            .iter()
-            .find(|v| &v.name == name)
-            .ok_or_else(|| {
-                ctx.err(
-                    format!("--input {name:?}"),
-                    format!(
-                        "is not a graph input (inputs: {})",
-                        g.input.iter().map(|v| v.name.as_str()).collect::<Vec<_>>().join(", ")
-                    ),
-                )
-            })?,
+        Some(name) => g.input.iter().find(|v| &v.name == name).ok_or_else(|| {
+            ctx.err(
+                format!("--input {name:?}"),
+                format!(
+                    "is not a graph input (inputs: {})",
+                    g.input
+                        .iter()
+                        .map(|v| v.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            )
+        })?,
         None => g
             .input
             .iter()
@@ -391,7 +407,11 @@ pub fn import(
             format!("output {output:?}"),
             format!(
                 "is produced by no node (outputs: {})",
-                g.output.iter().map(|v| v.name.as_str()).collect::<Vec<_>>().join(", ")
+                g.output
+                    .iter()
+                    .map(|v| v.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
         ));
     }
@@ -429,7 +449,11 @@ pub fn import(
             .node
             .iter()
             .enumerate()
-            .filter(|(i, n)| !on_path_nodes.contains(i) && n.op_type != "Constant" && !n.output.iter().all(|o| is_const(o)))
+            .filter(|(i, n)| {
+                !on_path_nodes.contains(i)
+                    && n.op_type != "Constant"
+                    && !n.output.iter().all(|o| is_const(o))
+            })
             .map(|(i, n)| node_label(i, n))
             .collect(),
         notes: Vec::new(),
@@ -457,7 +481,11 @@ pub fn import(
             [i] => (*i, &g.node[*i]),
             [a, b] => {
                 // SiLU as PyTorch writes it: Mul(x, Sigmoid(x)).
-                let (s, m) = if g.node[*a].op_type == "Sigmoid" { (*a, *b) } else { (*b, *a) };
+                let (s, m) = if g.node[*a].op_type == "Sigmoid" {
+                    (*a, *b)
+                } else {
+                    (*b, *a)
+                };
                 let (sn, mn) = (&g.node[s], &g.node[m]);
                 let sig_out = sn.output.first().cloned().unwrap_or_default();
                 if sn.op_type == "Sigmoid" && mn.op_type == "Mul" && mn.input.contains(&sig_out) {
@@ -484,7 +512,10 @@ pub fn import(
                     format!(
                         "feeds {} nodes ({}): only chains are supported",
                         more.len(),
-                        more.iter().map(|i| node_label(*i, &g.node[*i])).collect::<Vec<_>>().join(", ")
+                        more.iter()
+                            .map(|i| node_label(*i, &g.node[*i]))
+                            .collect::<Vec<_>>()
+                            .join(", ")
                     ),
                 ))
             }
@@ -497,7 +528,13 @@ pub fn import(
             .cloned()
             .ok_or_else(|| ctx.err(&label, "has no output"))?;
         if !n.domain.is_empty() && n.domain != "ai.onnx" {
-            return Err(ctx.err(&label, format!("is in domain {:?}; only standard ONNX operators are supported", n.domain)));
+            return Err(ctx.err(
+                &label,
+                format!(
+                    "is in domain {:?}; only standard ONNX operators are supported",
+                    n.domain
+                ),
+            ));
         }
         // The constant operand of a binary node, and whether data is the first operand.
         let other = |data: &str| -> Result<(Const, bool), ImportError> {
@@ -505,7 +542,11 @@ pub fn import(
             if ins.len() != 2 {
                 return Err(ctx.err(&label, format!("has {} inputs, expected 2", ins.len())));
             }
-            let (c, first) = if ins[0] == data { (ins[1], true) } else { (ins[0], false) };
+            let (c, first) = if ins[0] == data {
+                (ins[1], true)
+            } else {
+                (ins[0], false)
+            };
             let k = consts.get(c.as_str()).ok_or_else(|| {
                 ctx.err(&label, format!("operand {c:?} is not a constant: only operations with constants are supported on the action path"))
             })?;
@@ -519,7 +560,10 @@ pub fn import(
             broadcast(v, width).ok_or_else(|| {
                 ctx.err(
                     &label,
-                    format!("{what} has {} values, expected 1 or {width} (the width here)", v.len()),
+                    format!(
+                        "{what} has {} values, expected 1 or {width} (the width here)",
+                        v.len()
+                    ),
                 )
             })
         };
@@ -749,9 +793,8 @@ pub fn import(
         HeadChoice::Identity => ActionHead::Identity { outputs: width },
         HeadChoice::Auto => match (&head_meta, &head_from_graph) {
             (_, Some(h)) => h.clone(),
-            (Some(json), None) => serde_json::from_str(json).map_err(|e| {
-                ctx.err(format!("metadata {:?}", meta::HEAD), e.to_string())
-            })?,
+            (Some(json), None) => serde_json::from_str(json)
+                .map_err(|e| ctx.err(format!("metadata {:?}", meta::HEAD), e.to_string()))?,
             (None, None) => ActionHead::Identity { outputs: width },
         },
     };
@@ -770,7 +813,9 @@ pub fn import(
             algo: if proto.producer_name.is_empty() {
                 "onnx".into()
             } else {
-                format!("onnx ({} {})", proto.producer_name, proto.producer_version).trim_end().to_owned()
+                format!("onnx ({} {})", proto.producer_name, proto.producer_version)
+                    .trim_end()
+                    .to_owned()
                     .replace(" )", ")")
             },
             seed: 0,
@@ -799,11 +844,18 @@ fn clip_bounds(
         match s.filter(|s| !s.is_empty() && s.as_str() != data) {
             None => Ok(None),
             Some(s) => {
-                let c = consts.get(s).ok_or_else(|| ctx.err(label, format!("bound {s:?} is not a constant")))?;
-                let v = c.floats().ok_or_else(|| ctx.err(label, "a bound is an integer tensor"))?;
-                broadcast(v, width)
-                    .map(Some)
-                    .ok_or_else(|| ctx.err(label, format!("a bound has {} values, expected 1 or {width}", v.len())))
+                let c = consts
+                    .get(s)
+                    .ok_or_else(|| ctx.err(label, format!("bound {s:?} is not a constant")))?;
+                let v = c
+                    .floats()
+                    .ok_or_else(|| ctx.err(label, "a bound is an integer tensor"))?;
+                broadcast(v, width).map(Some).ok_or_else(|| {
+                    ctx.err(
+                        label,
+                        format!("a bound has {} values, expected 1 or {width}", v.len()),
+                    )
+                })
             }
         }
     };
@@ -843,24 +895,48 @@ fn gru_layer(
         ));
     }
     if let Some(d) = attr_s(n, "direction").filter(|d| d != "forward") {
-        return Err(ctx.err(format!("{label}, attribute direction"), format!("is {d:?}; only \"forward\" is supported")));
+        return Err(ctx.err(
+            format!("{label}, attribute direction"),
+            format!("is {d:?}; only \"forward\" is supported"),
+        ));
     }
     if let Some(a) = attr(n, "activations") {
-        let names: Vec<String> = a.strings.iter().map(|s| String::from_utf8_lossy(s).to_lowercase()).collect();
+        let names: Vec<String> = a
+            .strings
+            .iter()
+            .map(|s| String::from_utf8_lossy(s).to_lowercase())
+            .collect();
         if names != ["sigmoid", "tanh"] {
-            return Err(ctx.err(format!("{label}, attribute activations"), format!("is {names:?}; only the default [Sigmoid, Tanh] is supported")));
+            return Err(ctx.err(
+                format!("{label}, attribute activations"),
+                format!("is {names:?}; only the default [Sigmoid, Tanh] is supported"),
+            ));
         }
     }
     if attr(n, "clip").is_some() {
-        return Err(ctx.err(format!("{label}, attribute clip"), "cell clipping is not supported"));
+        return Err(ctx.err(
+            format!("{label}, attribute clip"),
+            "cell clipping is not supported",
+        ));
     }
     if attr_i(n, "layout", 0) != 0 {
-        return Err(ctx.err(format!("{label}, attribute layout"), "only layout 0 is supported"));
+        return Err(ctx.err(
+            format!("{label}, attribute layout"),
+            "only layout 0 is supported",
+        ));
     }
     if n.input.get(4).is_some_and(|s| !s.is_empty()) {
-        if let Some(lens) = n.input.get(4).and_then(|s| consts.get(s)).and_then(Const::ints) {
+        if let Some(lens) = n
+            .input
+            .get(4)
+            .and_then(|s| consts.get(s))
+            .and_then(Const::ints)
+        {
             if lens.iter().any(|l| *l != 1) {
-                return Err(ctx.err(label, format!("sequence_lens is {lens:?}; one step per call is supported")));
+                return Err(ctx.err(
+                    label,
+                    format!("sequence_lens is {lens:?}; one step per call is supported"),
+                ));
             }
         }
     }
@@ -875,19 +951,37 @@ fn gru_layer(
     let r = get(2, "R")?;
     let hidden = r.dims.last().copied().unwrap_or(0);
     if hidden == 0 || w.dims != [1, 3 * hidden, width] || r.dims != [1, 3 * hidden, hidden] {
-        return Err(ctx.err(label, format!("W has shape {:?} and R {:?}; expected [1, {}, {width}] and [1, {}, {hidden}]", w.dims, r.dims, 3 * hidden, 3 * hidden)));
+        return Err(ctx.err(
+            label,
+            format!(
+                "W has shape {:?} and R {:?}; expected [1, {}, {width}] and [1, {}, {hidden}]",
+                w.dims,
+                r.dims,
+                3 * hidden,
+                3 * hidden
+            ),
+        ));
     }
     if let Some(hs) = attr(n, "hidden_size").filter(|a| a.r#type == attribute_type::INT) {
         if hs.i as usize != hidden {
-            return Err(ctx.err(format!("{label}, attribute hidden_size"), format!("is {}, but R has {hidden} columns", hs.i)));
+            return Err(ctx.err(
+                format!("{label}, attribute hidden_size"),
+                format!("is {}, but R has {hidden} columns", hs.i),
+            ));
         }
     }
     let bias = match n.input.get(3).filter(|s| !s.is_empty()) {
         Some(_) => {
             let b = get(3, "B")?;
-            let v = b.floats().ok_or_else(|| ctx.err(label, "B is an integer tensor"))?.to_vec();
+            let v = b
+                .floats()
+                .ok_or_else(|| ctx.err(label, "B is an integer tensor"))?
+                .to_vec();
             if v.len() != 6 * hidden {
-                return Err(ctx.err(label, format!("B has {} values, expected {}", v.len(), 6 * hidden)));
+                return Err(ctx.err(
+                    label,
+                    format!("B has {} values, expected {}", v.len(), 6 * hidden),
+                ));
             }
             v
         }
@@ -907,7 +1001,10 @@ fn gru_layer(
             .collect()
     };
     let reorder = |b: &[f32]| -> Vec<f32> {
-        order.iter().flat_map(|g| b[g * hidden..(g + 1) * hidden].to_vec()).collect()
+        order
+            .iter()
+            .flat_map(|g| b[g * hidden..(g + 1) * hidden].to_vec())
+            .collect()
     };
     Ok(Layer::Gru {
         weight_ih: rows(wv, width),

@@ -160,7 +160,11 @@ pub fn to_onnx(model: &Model) -> Result<ModelProto> {
                 };
                 let bias: Vec<f32> = [bias_ih, bias_hh]
                     .iter()
-                    .flat_map(|v| order.iter().flat_map(move |g| v[g * h..(g + 1) * h].to_vec()))
+                    .flat_map(|v| {
+                        order
+                            .iter()
+                            .flat_map(move |g| v[g * h..(g + 1) * h].to_vec())
+                    })
                     .collect();
                 let w = b.constant("gru_w", &[1, 3 * h, width], &blocks(weight_ih));
                 let r = b.constant("gru_r", &[1, 3 * h, h], &blocks(weight_hh));
@@ -178,14 +182,19 @@ pub fn to_onnx(model: &Model) -> Result<ModelProto> {
                     "GRU",
                     vec![x, w, r, bb, String::new(), h_in],
                     vec![y.clone(), h_out],
-                    vec![attr_i("hidden_size", h as i64), attr_i("linear_before_reset", 1)],
+                    vec![
+                        attr_i("hidden_size", h as i64),
+                        attr_i("linear_before_reset", 1),
+                    ],
                 );
                 let axes = b.fresh("axes");
                 b.init.push(int64_tensor(&axes, &[2], &[0, 1]));
                 b.node("Squeeze", vec![y, axes], vec![])
             }
             Layer::Relu => b.node("Relu", vec![cur], vec![]),
-            Layer::LeakyRelu { alpha } => b.node("LeakyRelu", vec![cur], vec![attr_f("alpha", *alpha)]),
+            Layer::LeakyRelu { alpha } => {
+                b.node("LeakyRelu", vec![cur], vec![attr_f("alpha", *alpha)])
+            }
             Layer::Tanh => b.node("Tanh", vec![cur], vec![]),
             Layer::Sigmoid => b.node("Sigmoid", vec![cur], vec![]),
             Layer::Silu => {
@@ -199,7 +208,11 @@ pub fn to_onnx(model: &Model) -> Result<ModelProto> {
     let a = model.head.input_dim();
     // The last node's output is renamed, so that no Identity node (which
     // would import as an identity layer) stands between it and the head.
-    match b.nodes.last_mut().filter(|n| n.output.first() == Some(&cur)) {
+    match b
+        .nodes
+        .last_mut()
+        .filter(|n| n.output.first() == Some(&cur))
+    {
         Some(last) => last.output[0] = "head_input".into(),
         None => b.node_to("Identity", vec![cur], vec!["head_input".into()], vec![]),
     }
@@ -238,7 +251,12 @@ pub fn to_onnx(model: &Model) -> Result<ModelProto> {
             value("action", data_type::INT64, &[1])
         }
         ActionHead::Identity { .. } => {
-            b.node_to("Identity", vec!["head_input".into()], vec!["action".into()], vec![]);
+            b.node_to(
+                "Identity",
+                vec!["head_input".into()],
+                vec!["action".into()],
+                vec![],
+            );
             value("action", data_type::FLOAT, &[1, a])
         }
     };

@@ -62,7 +62,12 @@ pub struct Query {
 
 impl Query {
     /// "`a_i·y ≤ b_i` for every row, everywhere in the box": broken where one row exceeds.
-    pub fn all_hold(name: String, low: Vec<f64>, high: Vec<f64>, rows: &[(Vec<f64>, f64)]) -> Query {
+    pub fn all_hold(
+        name: String,
+        low: Vec<f64>,
+        high: Vec<f64>,
+        rows: &[(Vec<f64>, f64)],
+    ) -> Query {
         let cases = rows
             .iter()
             .map(|(a, b)| Case {
@@ -184,7 +189,8 @@ pub fn rows_net(model: &Model, clause: &[Ineq]) -> Net {
     let mut net = Net::from_model(model);
     let n = output_dim(&model.head);
     let m = clause.len();
-    let diag = |v: &dyn Fn(usize) -> f64| DMatrix::from_fn(n, n, |i, j| if i == j { v(i) } else { 0.0 });
+    let diag =
+        |v: &dyn Fn(usize) -> f64| DMatrix::from_fn(n, n, |i, j| if i == j { v(i) } else { 0.0 });
     let mut ops = Vec::new();
     // y = W·u + c after these ops, with u the last op's output.
     let (w, c): (DMatrix<f64>, Vec<f64>) = match &model.head {
@@ -205,10 +211,15 @@ pub fn rows_net(model: &Model, clause: &[Ineq]) -> Net {
             ops.push(Op::Act(Act::Relu));
             ops.push(Op::Affine {
                 w: diag(&|_| -1.0),
-                b: (0..n).map(|i| f64::from(high[i]) - f64::from(low[i])).collect(),
+                b: (0..n)
+                    .map(|i| f64::from(high[i]) - f64::from(low[i]))
+                    .collect(),
             });
             ops.push(Op::Act(Act::Relu));
-            (diag(&|_| -1.0), high.iter().map(|h| f64::from(*h)).collect())
+            (
+                diag(&|_| -1.0),
+                high.iter().map(|h| f64::from(*h)).collect(),
+            )
         }
         ActionHead::CategoricalArgmax { .. } | ActionHead::Identity { .. } => {
             (diag(&|_| 1.0), vec![0.0; n])
@@ -242,9 +253,11 @@ fn refuted(clause: &[Ineq], b: &[[f64; 2]], slack: &[f64]) -> Option<usize> {
 
 /// Confirms a candidate on a fresh interpreter: inside the box, every inequality holds.
 fn confirm(model: &Model, case: &Case, obs: &[f32], hidden: &[Vec<f32>]) -> Option<Vec<f32>> {
-    let inside = obs.iter().enumerate().all(|(i, v)| {
-        f64::from(*v) >= case.obs_low[i] && f64::from(*v) <= case.obs_high[i]
-    }) && hidden.iter().flatten().all(|h| (-1.0..=1.0).contains(h));
+    let inside = obs
+        .iter()
+        .enumerate()
+        .all(|(i, v)| f64::from(*v) >= case.obs_low[i] && f64::from(*v) <= case.obs_high[i])
+        && hidden.iter().flatten().all(|h| (-1.0..=1.0).contains(h));
     if !inside {
         return None;
     }
@@ -300,7 +313,11 @@ fn row_bounds(
 }
 
 /// Answers `query` for `model`.
-pub fn check(model: &Model, query: &Query, opts: &Options) -> Result<QueryResult, gpo_export::ModelError> {
+pub fn check(
+    model: &Model,
+    query: &Query,
+    opts: &Options,
+) -> Result<QueryResult, gpo_export::ModelError> {
     let start = Instant::now();
     let mut interp = Interpreter::new(model)?;
     let hidden: Vec<usize> = interp.state().iter().map(Vec::len).collect();
@@ -329,7 +346,11 @@ pub fn check(model: &Model, query: &Query, opts: &Options) -> Result<QueryResult
     };
     for (ci, case) in query.cases.iter().enumerate() {
         let net = rows_net(model, &case.clause);
-        let slack: Vec<f64> = case.clause.iter().map(|q| head_slack(&model.head, &q.a)).collect();
+        let slack: Vec<f64> = case
+            .clause
+            .iter()
+            .map(|q| head_slack(&model.head, &q.a))
+            .collect();
         let rows: Vec<(Vec<f64>, f64)> = case.clause.iter().map(|q| (q.a.clone(), q.b)).collect();
         let mut probe = Probe {
             interp: &mut interp,
@@ -344,21 +365,28 @@ pub fn check(model: &Model, query: &Query, opts: &Options) -> Result<QueryResult
         };
         // The clause holds where max_i(a_i·y − b_i) ≤ 0: search for values below the smallest positive f32.
         let (lo_hit, hi_hit) = (f32::from_bits(1), f32::MAX);
-        let witness = |probe: &mut Probe<'_>, r: &Bounds, samples, steps, seed| -> Option<Witness> {
-            let p = attack::search(probe, &full(r), lo_hit, hi_hit, samples, steps, seed)?;
-            let y = confirm(model, case, &p.obs, &p.hidden)?;
-            Some(Witness {
-                case: ci,
-                obs: p.obs,
-                hidden: p.hidden,
-                y,
-            })
-        };
+        let witness =
+            |probe: &mut Probe<'_>, r: &Bounds, samples, steps, seed| -> Option<Witness> {
+                let p = attack::search(probe, &full(r), lo_hit, hi_hit, samples, steps, seed)?;
+                let y = confirm(model, case, &p.obs, &p.hidden)?;
+                Some(Witness {
+                    case: ci,
+                    obs: p.obs,
+                    hidden: p.hidden,
+                    y,
+                })
+            };
         if opts.attack {
             if let Some(w) = witness(&mut probe, &region, 512, 40, opts.seed) {
                 evaluations += probe.evaluations;
                 all_bounds.push(vec![]);
-                return Ok(finish(Answer::Sat { witness: w }, all_bounds, bab, stats, evaluations));
+                return Ok(finish(
+                    Answer::Sat { witness: w },
+                    all_bounds,
+                    bab,
+                    stats,
+                    evaluations,
+                ));
             }
         }
         let (whole, by) = row_bounds(&net, &region, &case.clause, &slack, opts, &mut stats);
@@ -379,7 +407,9 @@ pub fn check(model: &Model, query: &Query, opts: &Options) -> Result<QueryResult
         let mut stack = vec![(region.clone(), 0usize)];
         let mut open = false;
         while let Some((r, depth)) = stack.pop() {
-            if bab.branches >= opts.max_branches || start.elapsed().as_secs_f64() > opts.time_limit_s {
+            if bab.branches >= opts.max_branches
+                || start.elapsed().as_secs_f64() > opts.time_limit_s
+            {
                 bab.open += stack.len() + 1;
                 unknown.get_or_insert(format!(
                     "case {ci}: budget reached ({} branches, {:.1} s) with {} regions open",
@@ -401,13 +431,20 @@ pub fn check(model: &Model, query: &Query, opts: &Options) -> Result<QueryResult
                 let seed = opts.seed ^ (bab.branches as u64).wrapping_mul(0x9e37_79b9);
                 if let Some(w) = witness(&mut probe, &r, 8, 8, seed) {
                     evaluations += probe.evaluations;
-                    return Ok(finish(Answer::Sat { witness: w }, all_bounds, bab, stats, evaluations));
+                    return Ok(finish(
+                        Answer::Sat { witness: w },
+                        all_bounds,
+                        bab,
+                        stats,
+                        evaluations,
+                    ));
                 }
             }
             // Split the side that is widest relative to the case's box.
             let i = (0..r.len())
                 .max_by(|a, b| {
-                    let rel = |i: usize| (r.hi[i] - r.lo[i]) / (region.hi[i] - region.lo[i]).max(1e-300);
+                    let rel =
+                        |i: usize| (r.hi[i] - r.lo[i]) / (region.hi[i] - region.lo[i]).max(1e-300);
                     rel(*a).total_cmp(&rel(*b))
                 })
                 .unwrap_or(0);

@@ -228,21 +228,34 @@ pub fn load(path: &Path, model: &Model) -> Result<Spec, SpecError> {
             }
             (None, None, Some(rows), None) => {
                 if rows.is_empty() {
-                    return Err(err(&f("linear"), "is empty: give at least one { c, d }".into()));
+                    return Err(err(
+                        &f("linear"),
+                        "is empty: give at least one { c, d }".into(),
+                    ));
                 }
                 let mut out = Vec::new();
                 for (r, row) in rows.into_iter().enumerate() {
                     if row.c.len() != n_out {
                         return Err(err(
                             &f(&format!("linear[{r}].c")),
-                            format!("has {} coefficients, but y has {n_out} values (the {})", row.c.len(), if discrete { "logits" } else { "actions" }),
+                            format!(
+                                "has {} coefficients, but y has {n_out} values (the {})",
+                                row.c.len(),
+                                if discrete { "logits" } else { "actions" }
+                            ),
                         ));
                     }
                     if let Some(j) = row.c.iter().position(|v| !v.is_finite()) {
-                        return Err(err(&f(&format!("linear[{r}].c[{j}]")), format!("is {}, expected a finite number", row.c[j])));
+                        return Err(err(
+                            &f(&format!("linear[{r}].c[{j}]")),
+                            format!("is {}, expected a finite number", row.c[j]),
+                        ));
                     }
                     if !row.d.is_finite() {
-                        return Err(err(&f(&format!("linear[{r}].d")), format!("is {}, expected a finite number", row.d)));
+                        return Err(err(
+                            &f(&format!("linear[{r}].d")),
+                            format!("is {}, expected a finite number", row.d),
+                        ));
                     }
                     out.push((row.c, row.d));
                 }
@@ -257,9 +270,14 @@ pub fn load(path: &Path, model: &Model) -> Result<Spec, SpecError> {
                     ));
                 }
                 if k >= n_out {
-                    return Err(err(&f("argmax"), format!("is {k}, but the model has {n_out} actions")));
+                    return Err(err(
+                        &f("argmax"),
+                        format!("is {k}, but the model has {n_out} actions"),
+                    ));
                 }
-                let name = p.name.unwrap_or_else(|| format!("the chosen action stays {k}"));
+                let name = p
+                    .name
+                    .unwrap_or_else(|| format!("the chosen action stays {k}"));
                 queries.push(Query::argmax_stays(name, obs_low, obs_high, k, n_out));
             }
             (Some(_), None, None, None) | (None, Some(_), None, None) => {
@@ -278,19 +296,41 @@ pub fn load(path: &Path, model: &Model) -> Result<Spec, SpecError> {
         let mut cases = Vec::new();
         for (ci, c) in q.case.into_iter().enumerate() {
             let g = |x: &str| f(&format!("case[{ci}].{x}"));
-            let (obs_low, obs_high) =
-                resolve_box(&err, &g, dir, model, Some(c.obs_low), Some(c.obs_high), None, None)?;
+            let (obs_low, obs_high) = resolve_box(
+                &err,
+                &g,
+                dir,
+                model,
+                Some(c.obs_low),
+                Some(c.obs_high),
+                None,
+                None,
+            )?;
             let mut clause = Vec::new();
             for (k, q) in c.clause.into_iter().enumerate() {
                 if q.a.len() != n_out {
-                    return Err(err(&g(&format!("clause[{k}].a")), format!("has {} coefficients, but y has {n_out} values", q.a.len())));
+                    return Err(err(
+                        &g(&format!("clause[{k}].a")),
+                        format!("has {} coefficients, but y has {n_out} values", q.a.len()),
+                    ));
                 }
                 if !(q.b.is_finite() && q.a.iter().all(|v| v.is_finite())) {
-                    return Err(err(&g(&format!("clause[{k}]")), "has a value that is not finite".into()));
+                    return Err(err(
+                        &g(&format!("clause[{k}]")),
+                        "has a value that is not finite".into(),
+                    ));
                 }
-                clause.push(Ineq { a: q.a, b: q.b, strict: q.strict });
+                clause.push(Ineq {
+                    a: q.a,
+                    b: q.b,
+                    strict: q.strict,
+                });
             }
-            cases.push(Case { obs_low, obs_high, clause });
+            cases.push(Case {
+                obs_low,
+                obs_high,
+                clause,
+            });
         }
         queries.push(Query {
             name: q.name.unwrap_or_else(|| format!("query {qi}")),

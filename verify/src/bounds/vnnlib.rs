@@ -171,7 +171,10 @@ impl Parser<'_> {
             (self.ny, &self.declared_y, "outputs")
         };
         if i >= n {
-            return Err(self.err(line, format!("{name} is out of range: the model has {n} {what}")));
+            return Err(self.err(
+                line,
+                format!("{name} is out of range: the model has {n} {what}"),
+            ));
         }
         if !declared[i] {
             return Err(self.err(line, format!("{name} is used before its declare-const")));
@@ -194,7 +197,9 @@ impl Parser<'_> {
                         .parse::<f64>()
                         .ok()
                         .filter(|v| v.is_finite())
-                        .ok_or_else(|| self.err(*line, format!("{a:?} is neither a number nor X_i/Y_j")))?;
+                        .ok_or_else(|| {
+                            self.err(*line, format!("{a:?} is neither a number nor X_i/Y_j"))
+                        })?;
                 }
                 Ok(l)
             }
@@ -203,7 +208,10 @@ impl Parser<'_> {
                     Some((Sexp::Atom(op, _), args)) => (op.as_str(), args),
                     _ => return Err(self.err(*line, "an empty or malformed term")),
                 };
-                let terms: Vec<Lin> = args.iter().map(|a| self.term(a)).collect::<Result<_, _>>()?;
+                let terms: Vec<Lin> = args
+                    .iter()
+                    .map(|a| self.term(a))
+                    .collect::<Result<_, _>>()?;
                 match (op, terms.as_slice()) {
                     ("+", ts) if !ts.is_empty() => Ok(ts.iter().fold(l, |acc, t| acc.add(t))),
                     ("-", [t]) => Ok(t.clone().scale(-1.0)),
@@ -233,7 +241,10 @@ impl Parser<'_> {
                 for a in args {
                     let d = self.formula(a)?;
                     if acc.len() * d.len() > MAX_CASES {
-                        return Err(self.err(*line, format!("the disjunctive normal form exceeds {MAX_CASES} cases")));
+                        return Err(self.err(
+                            *line,
+                            format!("the disjunctive normal form exceeds {MAX_CASES} cases"),
+                        ));
                     }
                     acc = acc
                         .iter()
@@ -257,17 +268,38 @@ impl Parser<'_> {
                 let le = l.clone().add(&r.clone().scale(-1.0)); // l − r
                 let ge = le.clone().scale(-1.0);
                 Ok(vec![match op {
-                    "<=" => vec![Atom { lin: le, strict: false }],
-                    "<" => vec![Atom { lin: le, strict: true }],
-                    ">=" => vec![Atom { lin: ge, strict: false }],
-                    ">" => vec![Atom { lin: ge, strict: true }],
+                    "<=" => vec![Atom {
+                        lin: le,
+                        strict: false,
+                    }],
+                    "<" => vec![Atom {
+                        lin: le,
+                        strict: true,
+                    }],
+                    ">=" => vec![Atom {
+                        lin: ge,
+                        strict: false,
+                    }],
+                    ">" => vec![Atom {
+                        lin: ge,
+                        strict: true,
+                    }],
                     _ => vec![
-                        Atom { lin: le, strict: false },
-                        Atom { lin: ge, strict: false },
+                        Atom {
+                            lin: le,
+                            strict: false,
+                        },
+                        Atom {
+                            lin: ge,
+                            strict: false,
+                        },
                     ],
                 }])
             }
-            other => Err(self.err(*line, format!("({other} …) is not supported (and, or, <=, >=, <, >, =)"))),
+            other => Err(self.err(
+                *line,
+                format!("({other} …) is not supported (and, or, <=, >=, <, >, =)"),
+            )),
         }
     }
 }
@@ -308,12 +340,31 @@ pub fn parse(text: &str, path: &Path, model: &Model, name: String) -> Result<Que
                 let (is_x, rest) = match v.split_at_checked(2) {
                     Some(("X_", r)) => (true, r),
                     Some(("Y_", r)) => (false, r),
-                    _ => return Err(p.err(*line, format!("{v:?}: variables are X_i (inputs) and Y_j (outputs)"))),
+                    _ => {
+                        return Err(p.err(
+                            *line,
+                            format!("{v:?}: variables are X_i (inputs) and Y_j (outputs)"),
+                        ))
+                    }
                 };
-                let i: usize = rest.parse().map_err(|_| p.err(*line, format!("{v:?} has no index")))?;
-                let (n, what) = if is_x { (p.nx, "observations") } else { (p.ny, "outputs") };
+                let i: usize = rest
+                    .parse()
+                    .map_err(|_| p.err(*line, format!("{v:?} has no index")))?;
+                let (n, what) = if is_x {
+                    (p.nx, "observations")
+                } else {
+                    (p.ny, "outputs")
+                };
                 if i >= n {
-                    return Err(p.err(*line, format!("{v} is declared, but the model has {n} {what} ({}_0 … {}_{})", if is_x { "X" } else { "Y" }, if is_x { "X" } else { "Y" }, n - 1)));
+                    return Err(p.err(
+                        *line,
+                        format!(
+                            "{v} is declared, but the model has {n} {what} ({}_0 … {}_{})",
+                            if is_x { "X" } else { "Y" },
+                            if is_x { "X" } else { "Y" },
+                            n - 1
+                        ),
+                    ));
                 }
                 if is_x {
                     p.declared_x[i] = true;
@@ -324,14 +375,22 @@ pub fn parse(text: &str, path: &Path, model: &Model, name: String) -> Result<Que
             [Sexp::Atom(a, _), f] if a == "assert" => {
                 let d = p.formula(f)?;
                 if dnf.len() * d.len() > MAX_CASES {
-                    return Err(p.err(*line, format!("the disjunctive normal form exceeds {MAX_CASES} cases")));
+                    return Err(p.err(
+                        *line,
+                        format!("the disjunctive normal form exceeds {MAX_CASES} cases"),
+                    ));
                 }
                 dnf = dnf
                     .iter()
                     .flat_map(|c| d.iter().map(move |e| c.iter().chain(e).cloned().collect()))
                     .collect();
             }
-            _ => return Err(p.err(*line, "expected (declare-const NAME Real) or (assert FORMULA)")),
+            _ => {
+                return Err(p.err(
+                    *line,
+                    "expected (declare-const NAME Real) or (assert FORMULA)",
+                ))
+            }
         }
     }
     if let Some(i) = p.declared_x.iter().position(|d| !d) {
@@ -385,7 +444,10 @@ pub fn parse(text: &str, path: &Path, model: &Model, name: String) -> Result<Que
             return Err(VnnlibError {
                 path: path.to_path_buf(),
                 location: format!("case {k}"),
-                reason: format!("X_{i} has no {} bound: every input needs a finite box", if lo[i].is_finite() { "upper" } else { "lower" }),
+                reason: format!(
+                    "X_{i} has no {} bound: every input needs a finite box",
+                    if lo[i].is_finite() { "upper" } else { "lower" }
+                ),
             });
         }
         if empty || (0..p.nx).any(|i| lo[i] > hi[i]) {
@@ -402,7 +464,12 @@ pub fn parse(text: &str, path: &Path, model: &Model, name: String) -> Result<Que
 
 /// The query as `spec.toml` `[[query]]` text (what `gpo import vnnlib` writes).
 pub fn to_spec_toml(q: &Query) -> String {
-    let list = |v: &[f64]| v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(", ");
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:?}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     let mut s = format!(
         "# The unsafe set of {:?}: `sat` if some case's box reaches its clause.\n[[query]]\nname = {:?}\n",
         q.name, q.name
@@ -437,7 +504,13 @@ pub fn result_text(answer: &super::query::Answer) -> String {
                 .iter()
                 .enumerate()
                 .map(|(i, v)| format!("(X_{i} {v:?})"))
-                .chain(witness.y.iter().enumerate().map(|(j, v)| format!("(Y_{j} {v:?})")))
+                .chain(
+                    witness
+                        .y
+                        .iter()
+                        .enumerate()
+                        .map(|(j, v)| format!("(Y_{j} {v:?})")),
+                )
                 .collect();
             s += &vals.join("\n ");
             s + ")\n"
