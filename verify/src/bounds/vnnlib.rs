@@ -412,7 +412,8 @@ pub fn parse(text: &str, path: &Path, model: &Model, name: String) -> Result<Que
                 }
                 ([i], false) => {
                     // a·X_i + c ≤ 0.
-                    let (a, bound) = (atom.lin.x[*i], -atom.lin.c / atom.lin.x[*i]);
+                    // `+ 0.0` writes −0 as 0.
+                    let (a, bound) = (atom.lin.x[*i], -atom.lin.c / atom.lin.x[*i] + 0.0);
                     if a > 0.0 {
                         hi[*i] = hi[*i].min(bound);
                     } else {
@@ -420,8 +421,8 @@ pub fn parse(text: &str, path: &Path, model: &Model, name: String) -> Result<Que
                     }
                 }
                 ([], true) => clause.push(Ineq {
-                    a: atom.lin.y.clone(),
-                    b: -atom.lin.c,
+                    a: atom.lin.y.iter().map(|v| v + 0.0).collect(),
+                    b: -atom.lin.c + 0.0,
                     strict: atom.strict,
                 }),
                 (_, false) => {
