@@ -766,3 +766,205 @@ fn nnet_import_agrees_with_an_f64_reading_of_the_file() {
     }
     assert!(a.max_ulps <= tolerance("relu"), "{a:?}");
 }
+
+/// A graph written by hand with the patterns other exporters use: a `Constant`
+/// node, `std + eps` as an `Add` of constants, `Sub`/`Div` normalisation with
+/// a symmetric `Clip`, `Flatten` and `Reshape`, `MatMul` + `Add`, SiLU as
+/// `Mul(x, Sigmoid(x))`, and a trailing `Max`/`Min` clamp or `ArgMax`.
+fn hand_graph(tail: &str) -> proto::ModelProto {
+    use gpo_export::onnx::proto::*;
+    use gpo_export::onnx::{float_tensor, int64_tensor};
+    let node = |op: &str, ins: &[&str], out: &str, attrs: Vec<AttributeProto>| NodeProto {
+        input: ins.iter().map(|s| s.to_string()).collect(),
+        output: vec![out.to_string()],
+        name: format!("n_{out}"),
+        op_type: op.into(),
+        attribute: attrs,
+        ..Default::default()
+    };
+    let t = |name: &str, dims: &[usize], v: &[f32]| float_tensor(name, dims, v);
+    let mut nodes = vec![
+        NodeProto {
+            output: vec!["eps".into()],
+            name: "eps".into(),
+            op_type: "Constant".into(),
+            attribute: vec![AttributeProto {
+                name: "value_float".into(),
+                r#type: attribute_type::FLOAT,
+                f: 1e-3,
+                ..Default::default()
+            }],
+            ..Default::default()
+        },
+        node("Add", &["std", "eps"], "std_eps", vec![]),
+        node("Sub", &["obs", "mean"], "centred", vec![]),
+        node("Div", &["centred", "std_eps"], "scaled", vec![]),
+        node("Clip", &["scaled", "lo", "hi"], "clipped", vec![]),
+        node("Flatten", &["clipped"], "flat", vec![]),
+        node("Reshape", &["flat", "shape"], "reshaped", vec![]),
+        node("MatMul", &["reshaped", "w1"], "mm", vec![]),
+        node("Add", &["mm", "b1"], "h1", vec![]),
+        node("Sigmoid", &["h1"], "sig", vec![]),
+        node("Mul", &["h1", "sig"], "silu", vec![]),
+        node(
+            "Gemm",
+            &["silu", "w2", "b2"],
+            "y",
+            vec![AttributeProto {
+                name: "transB".into(),
+                r#type: attribute_type::INT,
+                i: 1,
+                ..Default::default()
+            }],
+        ),
+    ];
+    match tail {
+        "clamp" => {
+            nodes.push(node("Max", &["y", "low"], "ymax", vec![]));
+            nodes.push(node("Min", &["ymax", "high"], "out", vec![]));
+        }
+        _ => nodes.push(node(
+            "ArgMax",
+            &["y"],
+            "out",
+            vec![AttributeProto {
+                name: "axis".into(),
+                r#type: attribute_type::INT,
+                i: 1,
+                ..Default::default()
+            }],
+        )),
+    }
+    let vi = |name: &str, dims: &[i64]| ValueInfoProto {
+        name: name.into(),
+        r#type: Some(TypeProto {
+            tensor_type: Some(TensorTypeProto {
+                elem_type: data_type::FLOAT,
+                shape: Some(TensorShapeProto {
+                    dim: dims
+                        .iter()
+                        .map(|d| Dimension {
+                            dim_value: (*d).max(0),
+                            dim_param: if *d < 0 {
+                                "batch".into()
+                            } else {
+                                String::new()
+                            },
+                        })
+                        .collect(),
+                }),
+            }),
+        }),
+        doc_string: String::new(),
+    };
+    ModelProto {
+        ir_version: 8,
+        opset_import: vec![OperatorSetIdProto {
+            domain: String::new(),
+            version: 13,
+        }],
+        producer_name: "hand".into(),
+        graph: Some(GraphProto {
+            node: nodes,
+            name: "g".into(),
+            initializer: vec![
+                t("mean", &[3], &[0.5, -0.5, 0.0]),
+                t("std", &[3], &[2.0, 0.5, 1.0]),
+                t("lo", &[], &[-3.0]),
+                t("hi", &[], &[3.0]),
+                int64_tensor("shape", &[2], &[1, -1]),
+                // [in = 3][out = 2].
+                t("w1", &[3, 2], &[1.0, -1.0, 0.5, 0.25, -0.5, 2.0]),
+                t("b1", &[2], &[0.1, -0.2]),
+                t("w2", &[2, 2], &[1.0, 2.0, -1.0, 0.5]),
+                t("b2", &[2], &[0.0, 0.3]),
+                t("low", &[2], &[-1.0, -2.0]),
+                t("high", &[2], &[1.0, 2.0]),
+            ],
+            input: vec![vi("obs", &[-1, 3])],
+            output: vec![vi("out", &[-1, 2])],
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+}
+
+/// The hand graph in f64, before its tail.
+fn hand_graph_f64(x: &[f32]) -> [f64; 2] {
+    let (mean, std) = ([0.5, -0.5, 0.0], [2.0, 0.5, 1.0]);
+    let eps = f64::from(1e-3f32);
+    let s: Vec<f64> = (0..3)
+        .map(|i| ((f64::from(x[i]) - mean[i]) / (std[i] + eps)).clamp(-3.0, 3.0))
+        .collect();
+    let w1 = [[1.0, 0.5, -0.5], [-1.0, 0.25, 2.0]];
+    let b1 = [0.1f32 as f64, -0.2f32 as f64];
+    let h: Vec<f64> = (0..2)
+        .map(|o| {
+            let v = b1[o] + (0..3).map(|i| w1[o][i] * s[i]).sum::<f64>();
+            v / (1.0 + (-v).exp())
+        })
+        .collect();
+    let w2 = [[1.0, 2.0], [-1.0, 0.5]];
+    let b2 = [0.0, 0.3f32 as f64];
+    [0, 1].map(|o| b2[o] + w2[o][0] * h[0] + w2[o][1] * h[1])
+}
+
+#[test]
+fn hand_written_patterns_import_and_compute_what_they_say() {
+    let dir = tempfile::tempdir().unwrap();
+    for tail in ["clamp", "argmax"] {
+        let p = dir.path().join(format!("{tail}.onnx"));
+        std::fs::write(&p, hand_graph(tail).encode_to_vec()).unwrap();
+        let (m, report) = import_file(&p, &ImportOptions::default()).unwrap();
+        let types: Vec<&str> = m.layers.iter().map(|l| l.type_name()).collect();
+        assert_eq!(types, ["normalize", "dense", "silu", "dense"], "{report:?}");
+        let Layer::Normalize { clip, .. } = &m.layers[0] else {
+            panic!()
+        };
+        assert_eq!(*clip, Some(3.0));
+        let mut it = Interpreter::new(&m).unwrap();
+        let mut a = Agreement::default();
+        for o in random_steps(3, 64, 4).obs {
+            let y = hand_graph_f64(&o);
+            let got = it.head_input(&o).unwrap().to_vec();
+            a.add(&got, &[y[0] as f32, y[1] as f32]);
+            let act = it.act(&o).unwrap();
+            match tail {
+                "clamp" => assert_eq!(
+                    act.to_vec(),
+                    vec![got[0].clamp(-1.0, 1.0), got[1].clamp(-2.0, 2.0)]
+                ),
+                _ => assert_eq!(act.to_vec(), vec![if got[1] > got[0] { 1.0 } else { 0.0 }]),
+            }
+        }
+        assert!(a.max_ulps <= tolerance("silu"), "{tail}: {a:?}");
+        match tail {
+            "clamp" => assert_eq!(
+                m.head,
+                ActionHead::GaussianMean {
+                    low: vec![-1.0, -2.0],
+                    high: vec![1.0, 2.0]
+                }
+            ),
+            _ => assert_eq!(m.head, ActionHead::CategoricalArgmax { actions: 2 }),
+        }
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+    /// Damaged files are errors, never panics: byte flips and truncations of the fixtures.
+    #[test]
+    fn damaged_onnx_files_never_panic(which in 0usize..2, flips in proptest::collection::vec((0usize..9000, proptest::prelude::any::<u8>()), 0..8), cut in 0usize..9000) {
+        let name = ["mlp_actor", "gru_actor"][which];
+        let mut bytes = std::fs::read(support::fixture(&format!("onnx/{name}.onnx"))).unwrap();
+        for (at, b) in flips {
+            let n = bytes.len();
+            bytes[at % n] ^= b;
+        }
+        bytes.truncate(cut.max(1));
+        if let Ok(m) = proto::ModelProto::decode(bytes.as_slice()) {
+            let _ = gpo_export::onnx::import::import(&m, Path::new("x.onnx"), "00", &ImportOptions::default());
+        }
+    }
+}

@@ -124,12 +124,12 @@ pub fn parse(text: &str, path: &Path, sha256: &str) -> Result<(Model, NnetBox), 
     }];
     for k in 0..layers {
         let (cols, rows) = (sizes[k], sizes[k + 1]);
-        let mut weight = Vec::with_capacity(rows);
+        let mut weight = Vec::new();
         for r in 0..rows {
             let (_, w) = row(Some(cols), &format!("layer {k} weight row {r}"))?;
             weight.push(f(&w[..cols]));
         }
-        let mut bias = Vec::with_capacity(rows);
+        let mut bias = Vec::new();
         for r in 0..rows {
             let (_, b) = row(Some(1), &format!("layer {k} bias {r}"))?;
             bias.push(b[0] as f32);
@@ -199,6 +199,19 @@ mod tests {
             panic!()
         };
         assert_eq!(y, vec![3.25]);
+    }
+
+    proptest::proptest! {
+        /// Damaged files are errors, never panics.
+        #[test]
+        fn damaged_files_never_panic(cut in 0usize..200, at in 0usize..200, c in proptest::char::range(' ', '~')) {
+            let mut text: Vec<char> = SMALL.chars().collect();
+            let n = text.len();
+            text[at % n] = c;
+            text.truncate(cut.max(1).min(n));
+            let text: String = text.into_iter().collect();
+            let _ = parse(&text, Path::new("t.nnet"), "00");
+        }
     }
 
     #[test]

@@ -414,3 +414,17 @@ fn cases_and_clauses_combine_as_a_disjunction() {
         other => panic!("{other:?}"),
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+    /// Any text made of VNNLIB's tokens is an answer or an error, never a panic.
+    #[test]
+    fn vnnlib_parsing_never_panics(tokens in proptest::collection::vec(0usize..22, 0..60)) {
+        const T: [&str; 22] = [
+            "(", ")", "(", ")", "declare-const", "X_0", "X_1", "Y_0", "Y_1", "Y_9", "Real",
+            "assert", "and", "or", "<=", ">=", "<", "=", "+", "-", "*", "0.5",
+        ];
+        let text: String = tokens.iter().map(|t| T[*t]).collect::<Vec<_>>().join(" ");
+        let _ = vnnlib::parse(&text, Path::new("p.vnnlib"), &sum_diff(), "p".into());
+    }
+}

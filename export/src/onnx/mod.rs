@@ -10,6 +10,9 @@
 //! Supported operators are listed in [`SUPPORTED_OPS`] and, with what each
 //! becomes, in `docs/onnx.md`.
 
+mod convert;
+mod fold;
+mod graph;
 pub mod import;
 pub mod proto;
 pub mod write;
