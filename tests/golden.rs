@@ -19,6 +19,30 @@ fn check_or_update(path: &std::path::Path, want: &[u8], stale: &mut Vec<String>)
     }
 }
 
+/// Generates the crate `fixture-NAME` from `model` and compares it with
+/// `fixtures/golden/NAME`, file by file, with no extra files there.
+fn check_crate(name: &str, model: &gpo_export::model::Model, stale: &mut Vec<String>) {
+    let opts = CodegenOptions {
+        crate_name: format!("fixture-{name}"),
+        runtime: RuntimeDep::Path("../../../runtime_nostd".into()),
+    };
+    let generated = codegen::generate(model, &opts).unwrap();
+    let dir = support::golden_dir(name);
+    for (rel, bytes) in &generated.files {
+        check_or_update(&dir.join(rel), bytes, stale);
+    }
+    let expected: Vec<_> = generated.files.iter().map(|(p, _)| p.clone()).collect();
+    let extra: Vec<_> = support::list_files(&dir)
+        .into_iter()
+        .filter(|p| !expected.contains(p) && p.file_name().is_some_and(|n| n != "Cargo.lock"))
+        .collect();
+    assert!(
+        extra.is_empty(),
+        "unexpected files in {}: {extra:?}",
+        dir.display()
+    );
+}
+
 #[test]
 fn golden_fixtures_are_current() {
     let mut stale = vec![];
@@ -27,29 +51,7 @@ fn golden_fixtures_are_current() {
         check_or_update(&ckpt, &support::checkpoint_bytes(&view), &mut stale);
 
         let model = freeze::freeze_file(&ckpt).unwrap();
-        let opts = CodegenOptions {
-            crate_name: format!("fixture-{name}"),
-            runtime: RuntimeDep::Path("../../../runtime_nostd".into()),
-        };
-        let generated = codegen::generate(&model, &opts).unwrap();
-        let dir = support::golden_dir(name);
-        for (rel, bytes) in &generated.files {
-            check_or_update(&dir.join(rel), bytes, &mut stale);
-        }
-        let expected: Vec<_> = generated.files.iter().map(|(p, _)| p.clone()).collect();
-        let mut expected_sorted = expected.clone();
-        expected_sorted.sort();
-        let extra: Vec<_> = support::list_files(&dir)
-            .into_iter()
-            .filter(|p| {
-                !expected_sorted.contains(p) && p.file_name().is_some_and(|n| n != "Cargo.lock")
-            })
-            .collect();
-        assert!(
-            extra.is_empty(),
-            "unexpected files in {}: {extra:?}",
-            dir.display()
-        );
+        check_crate(name, &model, &mut stale);
     }
     assert!(
         stale.is_empty(),
@@ -82,15 +84,7 @@ fn imported_onnx_goldens_are_current() {
             ..Default::default()
         };
         let (model, _) = import_file(&support::fixture(file), &opts).unwrap();
-        let opts = CodegenOptions {
-            crate_name: format!("fixture-{name}"),
-            runtime: RuntimeDep::Path("../../../runtime_nostd".into()),
-        };
-        let generated = codegen::generate(&model, &opts).unwrap();
-        let dir = support::golden_dir(name);
-        for (rel, bytes) in &generated.files {
-            check_or_update(&dir.join(rel), bytes, &mut stale);
-        }
+        check_crate(name, &model, &mut stale);
     }
     assert!(
         stale.is_empty(),

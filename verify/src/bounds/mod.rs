@@ -394,6 +394,17 @@ fn confirm(model: &Model, p: &Property, cx: Point) -> Option<Point> {
     (a.to_bits() == cx.action.to_bits() && !(a >= p.low && a <= p.high)).then_some(cx)
 }
 
+/// The search region of a recurrent policy: the observation box, then
+/// `[−1, 1]` for every hidden unit of each GRU layer (`hidden` sizes).
+pub(crate) fn with_hidden(r: &Bounds, hidden: &[usize]) -> Bounds {
+    let mut s = r.clone();
+    for h in hidden {
+        s.lo.extend(std::iter::repeat_n(-1.0, *h));
+        s.hi.extend(std::iter::repeat_n(1.0, *h));
+    }
+    s
+}
+
 /// Certifies one property of `model`.
 pub fn certify(
     model: &Model,
@@ -415,15 +426,7 @@ pub fn certify(
         lo: p.obs_low.clone(),
         hi: p.obs_high.clone(),
     };
-    // The search region adds the hidden states of a recurrent policy.
-    let full = |r: &Bounds| {
-        let mut s = r.clone();
-        for h in &hidden {
-            s.lo.extend(std::iter::repeat_n(-1.0, *h));
-            s.hi.extend(std::iter::repeat_n(1.0, *h));
-        }
-        s
-    };
+    let full = |r: &Bounds| with_hidden(r, &hidden);
     let mut stats = LpStats::default();
     let bounds = bound(&net, &region, p.action, opts, &mut stats);
     let finish = |status, bab, stats, evaluations| PropertyResult {

@@ -27,7 +27,7 @@ use super::attack::{self, margin, outputs, Probe};
 use super::ibp::Bounds;
 use super::lp::LpStats;
 use super::net::{Act, Net, Op, Segment, U32};
-use super::{bound, BabStats, Options};
+use super::{bound, with_hidden, BabStats, Options};
 
 /// `a·y ≤ b`, or `a·y < b` when `strict`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -327,14 +327,7 @@ pub fn check(
     let mut all_bounds = Vec::new();
     let mut proved_by = Vec::new();
     let mut unknown: Option<String> = None;
-    let full = |r: &Bounds| {
-        let mut s = r.clone();
-        for h in &hidden {
-            s.lo.extend(std::iter::repeat_n(-1.0, *h));
-            s.hi.extend(std::iter::repeat_n(1.0, *h));
-        }
-        s
-    };
+    let full = |r: &Bounds| with_hidden(r, &hidden);
     let finish = |answer, all_bounds, bab, stats, evaluations| QueryResult {
         query: query.clone(),
         answer,

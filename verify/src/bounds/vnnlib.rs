@@ -227,6 +227,19 @@ impl Parser<'_> {
         }
     }
 
+    /// `a ∧ b` in disjunctive normal form (every pair of disjuncts), within [`MAX_CASES`].
+    fn conjoin(&self, a: &Dnf, b: &Dnf, line: usize) -> Result<Dnf, VnnlibError> {
+        if a.len() * b.len() > MAX_CASES {
+            return Err(self.err(
+                line,
+                format!("the disjunctive normal form exceeds {MAX_CASES} cases"),
+            ));
+        }
+        Ok(a.iter()
+            .flat_map(|c| b.iter().map(move |e| c.iter().chain(e).cloned().collect()))
+            .collect())
+    }
+
     fn formula(&self, e: &Sexp) -> Result<Dnf, VnnlibError> {
         let Sexp::List(items, line) = e else {
             return Err(self.err(e.line(), "expected a comparison, (and …) or (or …)"));
@@ -239,17 +252,7 @@ impl Parser<'_> {
             "and" => {
                 let mut acc: Dnf = vec![vec![]];
                 for a in args {
-                    let d = self.formula(a)?;
-                    if acc.len() * d.len() > MAX_CASES {
-                        return Err(self.err(
-                            *line,
-                            format!("the disjunctive normal form exceeds {MAX_CASES} cases"),
-                        ));
-                    }
-                    acc = acc
-                        .iter()
-                        .flat_map(|c| d.iter().map(move |e| c.iter().chain(e).cloned().collect()))
-                        .collect();
+                    acc = self.conjoin(&acc, &self.formula(a)?, *line)?;
                 }
                 Ok(acc)
             }
@@ -373,17 +376,7 @@ pub fn parse(text: &str, path: &Path, model: &Model, name: String) -> Result<Que
                 }
             }
             [Sexp::Atom(a, _), f] if a == "assert" => {
-                let d = p.formula(f)?;
-                if dnf.len() * d.len() > MAX_CASES {
-                    return Err(p.err(
-                        *line,
-                        format!("the disjunctive normal form exceeds {MAX_CASES} cases"),
-                    ));
-                }
-                dnf = dnf
-                    .iter()
-                    .flat_map(|c| d.iter().map(move |e| c.iter().chain(e).cloned().collect()))
-                    .collect();
+                dnf = p.conjoin(&dnf, &p.formula(f)?, *line)?;
             }
             _ => {
                 return Err(p.err(
