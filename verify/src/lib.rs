@@ -7,8 +7,10 @@
 //!   generated crate and reports the first divergence.
 //! - [`bounds`]: certifies that an action stays within its limits over an
 //!   observation box (IBP, linear bounds, the clarabel LP with a dual-rigorous
-//!   optimum, branch and bound, counterexample search), `spec.toml` and
-//!   `certificate.json`.
+//!   optimum, branch and bound, counterexample search), output properties
+//!   (`c·y ≤ d`, "the chosen action stays k") and VNNLIB queries answered
+//!   sat/unsat/unknown ([`bounds::query`], [`bounds::vnnlib`]), `spec.toml`
+//!   and `certificate.json`.
 //! - [`firmware`]: builds Cortex-M4F firmware, runs it in QEMU, reads its
 //!   output and its ELF (sizes, panic symbols).
 

@@ -7,7 +7,9 @@
 //! value and then apply the runtime's monotone head to the f32 ends, so heads
 //! are exact. Soundness covers the f32 arithmetic of `gpo-runtime` ([`net`]).
 //! A GRU policy is certified for one step over every hidden state in
-//! `[−1, 1]^H` ([`gru`]).
+//! `[−1, 1]^H` ([`gru`]). Linear output properties, "the chosen action stays
+//! k" and VNNLIB queries reuse [`bound`] on rows appended to the network
+//! ([`query`], [`vnnlib`]).
 
 pub mod attack;
 pub mod certificate;
