@@ -2,7 +2,7 @@
 //!
 //! Batch 1, one step: every value on the chain is a vector (a tensor with at
 //! most one dimension above 1), so shape operators are no-ops and the chain
-//! becomes a [`Layer`] list. Constants (initializers, `Constant` nodes and
+//! becomes a [`Layer`](crate::network::Layer) list. Constants (initializers, `Constant` nodes and
 //! arithmetic on them, such as `std + eps`) are folded first. Nodes that do
 //! not lead to the chosen output (a std head, a value head, the GRU's
 //! `h_out`) are ignored. Conversions, and where they are not bit-exact:
