@@ -66,21 +66,62 @@ struct At<'n> {
 }
 
 impl<'a> Walk<'a> {
-    /// Starts at the observation input, `width` values wide.
+    /// Marks what leads from `input` (`width` values wide) to `output`;
+    /// an error if nothing does.
     pub fn new(
         ctx: Ctx<'a>,
         g: &'a GraphProto,
         consts: &'a HashMap<String, Const>,
+        input: &str,
         output: String,
         width: usize,
-        report: ImportReport,
-    ) -> Walk<'a> {
-        Walk {
+    ) -> Result<Walk<'a>, ImportError> {
+        let names = |v: &[super::proto::ValueInfoProto]| {
+            v.iter()
+                .map(|v| v.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let producer: HashMap<&str, usize> = g
+            .node
+            .iter()
+            .enumerate()
+            .flat_map(|(i, n)| n.output.iter().map(move |o| (o.as_str(), i)))
+            .collect();
+        if !producer.contains_key(output.as_str()) && output != input {
+            let reason = format!("is produced by no node (outputs: {})", names(&g.output));
+            return Err(ctx.err(format!("output {output:?}"), reason));
+        }
+        let (mut on_path_nodes, mut on_path_values) = (HashSet::new(), HashSet::new());
+        let mut stack = vec![output.clone()];
+        while let Some(v) = stack.pop() {
+            if !on_path_values.insert(v.clone()) {
+                continue;
+            }
+            if let Some(&i) = producer.get(v.as_str()) {
+                if on_path_nodes.insert(i) {
+                    stack.extend(g.node[i].input.iter().filter(|s| !s.is_empty()).cloned());
+                }
+            }
+        }
+        if !on_path_values.contains(input) {
+            let reason = format!("does not depend on the input {input:?}");
+            return Err(ctx.err(format!("output {output:?}"), reason));
+        }
+        let report = ImportReport {
+            input: input.to_string(),
+            output: output.clone(),
+            state_inputs: Vec::new(),
+            converted: Vec::new(),
+            ignored: Vec::new(),
+            notes: Vec::new(),
+        };
+        Ok(Walk {
             ctx,
             g,
             consts,
-            on_path_nodes: HashSet::new(),
-            on_path_values: HashSet::new(),
+            on_path_nodes,
+            on_path_values,
             output,
             chain: Chain {
                 layers: Vec::new(),
@@ -90,7 +131,7 @@ impl<'a> Walk<'a> {
             report,
             head_from_graph: None,
             done: HashSet::new(),
-        }
+        })
     }
 
     /// Converts every node from `data` to the output.

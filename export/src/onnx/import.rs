@@ -19,7 +19,7 @@
 //!
 //! `Softplus` is accepted only off the action path (it feeds a std head).
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashSet;
 use std::path::Path;
 
 use sha2::{Digest, Sha256};
@@ -198,68 +198,25 @@ pub fn import(
         },
     };
 
-    // Which values lead to the output.
-    let producer: HashMap<&str, usize> = g
-        .node
-        .iter()
-        .enumerate()
-        .flat_map(|(i, n)| n.output.iter().map(move |o| (o.as_str(), i)))
-        .collect();
-    if !producer.contains_key(output.as_str()) && output != input.name {
-        return Err(ctx.err(
-            format!("output {output:?}"),
-            format!(
-                "is produced by no node (outputs: {})",
-                g.output
-                    .iter()
-                    .map(|v| v.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-        ));
-    }
-    let mut on_path_nodes = HashSet::new();
-    let mut on_path_values: HashSet<String> = HashSet::new();
-    let mut stack = vec![output.clone()];
-    while let Some(v) = stack.pop() {
-        if !on_path_values.insert(v.clone()) {
-            continue;
-        }
-        if let Some(&i) = producer.get(v.as_str()) {
-            if on_path_nodes.insert(i) {
-                stack.extend(g.node[i].input.iter().filter(|s| !s.is_empty()).cloned());
-            }
-        }
-    }
-    if !on_path_values.contains(&input.name) {
-        return Err(ctx.err(
-            format!("output {output:?}"),
-            format!("does not depend on the input {:?}", input.name),
-        ));
-    }
-
-    let ignored = g
+    let mut walk = Walk::new(
+        Ctx { path },
+        g,
+        &consts,
+        &input.name,
+        output.clone(),
+        obs_dim,
+    )?;
+    walk.report.ignored = g
         .node
         .iter()
         .enumerate()
         .filter(|(i, n)| {
-            !on_path_nodes.contains(i)
+            !walk.on_path_nodes.contains(i)
                 && n.op_type != "Constant"
                 && !n.output.iter().all(|o| is_const(o))
         })
         .map(|(i, n)| node_label(i, n))
         .collect();
-    let report = ImportReport {
-        input: input.name.clone(),
-        output: output.clone(),
-        state_inputs: Vec::new(),
-        converted: Vec::new(),
-        ignored,
-        notes: Vec::new(),
-    };
-    let mut walk = Walk::new(Ctx { path }, g, &consts, output.clone(), obs_dim, report);
-    walk.on_path_nodes = on_path_nodes;
-    walk.on_path_values = on_path_values;
     walk.run(input.name.clone())?;
     let Walk {
         chain,
@@ -309,13 +266,13 @@ pub fn import(
         None => Provenance {
             checkpoint_sha256: sha256.into(),
             task: "imported".into(),
-            algo: if proto.producer_name.is_empty() {
-                "onnx".into()
-            } else {
-                format!("onnx ({} {})", proto.producer_name, proto.producer_version)
-                    .trim_end()
-                    .to_owned()
-                    .replace(" )", ")")
+            algo: match (
+                proto.producer_name.as_str(),
+                proto.producer_version.as_str(),
+            ) {
+                ("", _) => "onnx".into(),
+                (name, "") => format!("onnx ({name})"),
+                (name, version) => format!("onnx ({name} {version})"),
             },
             seed: 0,
             env_steps: 0,
