@@ -11,13 +11,13 @@ pub enum Activation {
     Relu,
     /// `x` for `x ≥ 0`, `α·x` otherwise.
     LeakyRelu(f32),
-    /// `libm::tanhf`.
+    /// [`tanh`]: rational, `+ − × ÷` only.
     Tanh,
-    /// `1 / (1 + expf(−x))`.
+    /// [`sigmoid`]: `0.5 + 0.5·tanh(x/2)`.
     Sigmoid,
     /// `x · sigmoid(x)`.
     Silu,
-    /// `x` for `x > 0`, `α·expm1f(x)` otherwise.
+    /// `x` for `x > 0`, `α·(eˣ − 1)` otherwise ([`expm1_neg`]).
     Elu(f32),
     /// `x`.
     Identity,
@@ -43,19 +43,61 @@ pub fn leaky_relu(x: f32, alpha: f32) -> f32 {
     }
 }
 
-/// Hyperbolic tangent (`libm::tanhf`; max error < 1 ulp, monotone).
+/// `tanh(x)`: a rational function of `x` for `x² < 64`, exactly `±1` beyond.
+///
+/// `x·P(x²)/Q(x²)` with degree-4 `P` and `Q` in Horner form
+/// (`tools/fit_tanh.py` fits them). Built from `+ − × ÷` and comparisons
+/// only, so every IEEE-754 target computes the same bits, and it vectorises.
+/// Measured over every f32 (`examples/activation_error.rs`): the error
+/// against the exact tanh is at most [`TANH_MAX_ERROR`]; `tanh(x) = x` for
+/// `|x| < 2⁻¹²`; `|tanh(x)| ≤ 1`; it is odd; it is *not* monotone at the ulp
+/// level (a step down, at most 4.8e−7 measured, is below twice [`TANH_MAX_ERROR`]), so bounds add the error
+/// rather than assume monotonicity.
 #[inline(always)]
 pub fn tanh(x: f32) -> f32 {
-    libm::tanhf(x)
+    let z = x * x;
+    // One comparison on `z`, which the rational needs anyway (NaN fails it).
+    if z < 64.0 {
+        let p = (((TANH_P4 * z + TANH_P3) * z + TANH_P2) * z + TANH_P1) * z + 1.0;
+        let q = (((TANH_Q4 * z + TANH_Q3) * z + TANH_Q2) * z + TANH_Q1) * z + 1.0;
+        x * p / q
+    } else if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        x
+    }
 }
 
-/// Logistic function `1 / (1 + expf(−x))`; saturates to exactly 0 and 1.
+/// Largest `|tanh(x) − tanh_exact(x)|` over every f32 `x` (measured, see [`tanh`]).
+pub const TANH_MAX_ERROR: f64 = 4.0e-7;
+
+// Coefficients from `python3 runtime_nostd/tools/fit_tanh.py`.
+const TANH_P1: f32 = 0.134_437_62;
+const TANH_P2: f32 = 0.003_570_720_6;
+const TANH_P3: f32 = 2.188_009_2e-5;
+const TANH_P4: f32 = 1.520_977_8e-8;
+const TANH_Q1: f32 = 0.467_770_9;
+const TANH_Q2: f32 = 0.026_161_112;
+const TANH_Q3: f32 = 0.000_340_985_22;
+const TANH_Q4: f32 = 8.514_109_6e-7;
+
+/// Logistic function, as `0.5 + 0.5·tanh(x/2)` (an identity in the reals;
+/// the halvings are exact), so it shares [`tanh`]'s arithmetic and is
+/// exactly 0 for `x ≤ −16` and 1 for `x ≥ 16`. Error at most
+/// [`SIGMOID_MAX_ERROR`].
 #[inline(always)]
 pub fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + libm::expf(-x))
+    0.5 + 0.5 * tanh(0.5 * x)
 }
 
-/// `x · sigmoid(x)`, with `silu(−∞) = −0` instead of `−∞·0 = NaN`.
+/// Largest `|sigmoid(x) − σ_exact(x)|` over every f32 `x` (measured).
+pub const SIGMOID_MAX_ERROR: f64 = 2.0e-7;
+
+/// `x · sigmoid(x)`, with `silu(−∞) = −0` instead of `−∞·0 = NaN`. The error
+/// is at most `|x|·SIGMOID_MAX_ERROR` plus one rounding; it is 0 for `x ≤ −16`
+/// (where the exact value is below `3e−6` in magnitude).
 #[inline(always)]
 pub fn silu(x: f32) -> f32 {
     if x == f32::NEG_INFINITY {
@@ -65,15 +107,72 @@ pub fn silu(x: f32) -> f32 {
     }
 }
 
-/// `x` for `x > 0`, `alpha·(eˣ − 1)` otherwise (`libm::expm1f`).
+/// `x` for `x > 0`, `alpha·(eˣ − 1)` otherwise (via [`expm1_neg`]).
 #[inline(always)]
 pub fn elu(x: f32, alpha: f32) -> f32 {
     if x > 0.0 {
         x
     } else {
-        alpha * libm::expm1f(x)
+        alpha * expm1_neg(x)
     }
 }
+
+/// `eˣ − 1` for `x ≤ 0` (what ELU needs), from `+ − × ÷` and comparisons.
+///
+/// `x = n·ln 2 + r` with `n = round(x/ln 2)` (the `1.5·2²³` trick, exact in
+/// round-to-nearest) and `|r| ≤ ln 2 / 2` (Cody–Waite: `ln 2` split so
+/// `n·LN2_HI` is exact); `eʳ − 1` by its degree-7 Taylor polynomial
+/// (truncation below 2⁻²⁶ relative); `2ⁿ` by halving steps, each exact; then
+/// `eˣ − 1 = 2ⁿ·(eʳ − 1) + (2ⁿ − 1)`, which keeps the relative accuracy near
+/// 0. Exactly −1 for `x ≤ −18` (`e⁻¹⁸` is below half an ulp of 1). Error at
+/// most [`EXPM1_MAX_ERROR`] (measured over every f32 `x ≤ 0`); like [`tanh`]
+/// it may step down by a few ulps. Positive `x` is treated as 0.
+#[inline(always)]
+pub fn expm1_neg(x: f32) -> f32 {
+    if x <= -18.0 {
+        return -1.0;
+    }
+    let x = if x > 0.0 { 0.0 } else { x };
+    const ROUND: f32 = 12_582_912.0; // 1.5·2²³
+    let n = (x * core::f32::consts::LOG2_E + ROUND) - ROUND;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let q = r
+        * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0
+                    + r * (1.0 / 24.0
+                        + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
+    // 2ⁿ for n ∈ [−26, 0].
+    let mut m = n;
+    let mut s = 1.0f32;
+    if m <= -16.0 {
+        s *= 1.0 / 65_536.0;
+        m += 16.0;
+    }
+    if m <= -8.0 {
+        s *= 1.0 / 256.0;
+        m += 8.0;
+    }
+    if m <= -4.0 {
+        s *= 1.0 / 16.0;
+        m += 4.0;
+    }
+    if m <= -2.0 {
+        s *= 0.25;
+        m += 2.0;
+    }
+    if m <= -1.0 {
+        s *= 0.5;
+    }
+    s * q + (s - 1.0)
+}
+
+/// Largest `|expm1_neg(x) − (eˣ − 1)|` over every f32 `x ≤ 0` (measured).
+pub const EXPM1_MAX_ERROR: f64 = 5.0e-8;
+
+/// `ln 2` split so that `n·LN2_HI` is exact for `|n| < 2⁸`.
+const LN2_HI: f32 = 0.693_145_75;
+const LN2_LO: f32 = 1.428_606_8e-6;
 
 impl Activation {
     /// Applies the activation to one value.
@@ -167,11 +266,69 @@ mod tests {
             ];
             for (f, r) in ALL.iter().zip(refs) {
                 let got = f64::from(f.apply(x));
-                assert!(
-                    (got - r).abs() <= 2e-7 * (1.0 + r.abs()),
-                    "{f:?}({x}) = {got}, want {r}"
-                );
+                let tol = match f {
+                    Activation::Tanh => TANH_MAX_ERROR,
+                    Activation::Sigmoid => SIGMOID_MAX_ERROR,
+                    Activation::Silu => SIGMOID_MAX_ERROR * (1.0 + xd.abs()),
+                    Activation::Elu(_) => EXPM1_MAX_ERROR,
+                    // One rounding (of α·x).
+                    _ => 1e-7 * xd.abs(),
+                };
+                assert!((got - r).abs() <= tol, "{f:?}({x}) = {got}, want {r}");
             }
         }
     }
+
+    /// Every 2¹²-th f32 in the non-saturated ranges, against the published
+    /// errors (the example `activation_error` walks every f32).
+    #[test]
+    fn sampled_errors_within_the_published_bounds() {
+        let mut worst = [0.0f64; 3];
+        for bits in (0..0x4190_0000u32).step_by(4096) {
+            for x in [f32::from_bits(bits), -f32::from_bits(bits)] {
+                let xd = f64::from(x);
+                let t = tanh(x);
+                assert_eq!(t, -tanh(-x), "odd at {x}");
+                assert!(t.abs() <= 1.0);
+                worst[0] = worst[0].max((f64::from(t) - xd.tanh()).abs());
+                let s = sigmoid(x);
+                assert!((0.0..=1.0).contains(&s));
+                worst[1] = worst[1].max((f64::from(s) - 1.0 / (1.0 + (-xd).exp())).abs());
+                if x <= 0.0 {
+                    worst[2] = worst[2].max((f64::from(expm1_neg(x)) - xd.exp_m1()).abs());
+                }
+            }
+        }
+        assert!(worst[0] <= TANH_MAX_ERROR, "tanh {}", worst[0]);
+        assert!(worst[1] <= SIGMOID_MAX_ERROR, "sigmoid {}", worst[1]);
+        assert!(worst[2] <= EXPM1_MAX_ERROR, "expm1 {}", worst[2]);
+        // Not vacuous: the approximations are not exact.
+        assert!(worst.iter().all(|w| *w > 0.0));
+        assert_eq!(tanh(1e-5), 1e-5);
+        assert_eq!(tanh(8.0), 1.0);
+        assert_eq!(sigmoid(-16.0), 0.0);
+        assert_eq!(expm1_neg(-18.0), -1.0);
+    }
+
+    /// The bits of a few values, so that any change to the arithmetic (which
+    /// would change every generated controller) is a deliberate one.
+    #[test]
+    fn bits_are_pinned() {
+        let got = [
+            tanh(0.5),
+            tanh(-3.0),
+            sigmoid(1.25),
+            silu(-2.0),
+            elu(-0.75, 1.0),
+        ]
+        .map(f32::to_bits);
+        assert_eq!(got, PINNED);
+    }
+    const PINNED: [u32; 5] = [
+        0x3eec_9a9f,
+        0xbf7e_bbe8,
+        0x3f46_fd20,
+        0xbe74_20a8,
+        0xbf07_12fc,
+    ];
 }

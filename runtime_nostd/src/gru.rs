@@ -11,30 +11,17 @@
 //! `tanh ∈ [−1, 1]`, a state that starts in `[−1, 1]^H` stays there.
 
 use crate::activation::{sigmoid, tanh};
-use crate::dense::dense_row;
+use crate::dense::{dense, dense_row, Dense};
 
-/// One gate's weights: input part `[H][I]` and recurrent part `[H][H]`.
+/// A GRU layer with `I` inputs and `H` hidden units, as two dense layers of
+/// `G = 3H` outputs (gates r, z, n stacked in that order): `wi` maps the
+/// input (`NI = I·G` tiled weights), `wh` the old state (`NH = H·G`).
 #[derive(Debug, Clone, PartialEq)]
-pub struct GruGate<const I: usize, const H: usize> {
-    /// `W_i·`, `[H][I]`.
-    pub w_i: [[f32; I]; H],
-    /// `b_i·`, `[H]`.
-    pub b_i: [f32; H],
-    /// `W_h·`, `[H][H]`.
-    pub w_h: [[f32; H]; H],
-    /// `b_h·`, `[H]`.
-    pub b_h: [f32; H],
-}
-
-/// A GRU layer with `I` inputs and `H` hidden units.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Gru<const I: usize, const H: usize> {
-    /// Reset gate.
-    pub r: GruGate<I, H>,
-    /// Update gate.
-    pub z: GruGate<I, H>,
-    /// Candidate ("new") gate.
-    pub n: GruGate<I, H>,
+pub struct Gru<const I: usize, const H: usize, const G: usize, const NI: usize, const NH: usize> {
+    /// `[W_ir; W_iz; W_in]` and `[b_ir; b_iz; b_in]`.
+    pub wi: Dense<I, G, NI>,
+    /// `[W_hr; W_hz; W_hn]` and `[b_hr; b_hz; b_hn]`.
+    pub wh: Dense<H, G, NH>,
 }
 
 /// The rows of one gate that produce hidden unit `j`.
@@ -50,8 +37,19 @@ pub struct GateRow<'a> {
     pub b_h: f32,
 }
 
+/// New value of hidden unit `j` from its six affine parts (`i_*` from the
+/// input, `h_*` from the old state) and its old value `h_j`. The single
+/// definition of the gate arithmetic.
+#[inline(always)]
+pub fn gru_combine(i_r: f32, h_r: f32, i_z: f32, h_z: f32, i_n: f32, h_n: f32, h_j: f32) -> f32 {
+    let r_j = sigmoid(i_r + h_r);
+    let z_j = sigmoid(i_z + h_z);
+    let n_j = tanh(i_n + r_j * h_n);
+    (1.0 - z_j) * n_j + z_j * h_j
+}
+
 /// New value of hidden unit `j` from the old state `h` (all units) and its
-/// own old value `h_j`. The single definition of GRU arithmetic.
+/// own old value `h_j`, one row at a time (the interpreter's form).
 #[inline(always)]
 pub fn gru_unit(
     r: GateRow<'_>,
@@ -61,64 +59,62 @@ pub fn gru_unit(
     h: &[f32],
     h_j: f32,
 ) -> f32 {
-    let r_j = sigmoid(dense_row(r.b_i, r.w_i, x) + dense_row(r.b_h, r.w_h, h));
-    let z_j = sigmoid(dense_row(z.b_i, z.w_i, x) + dense_row(z.b_h, z.w_h, h));
-    let n_j = tanh(dense_row(n.b_i, n.w_i, x) + r_j * dense_row(n.b_h, n.w_h, h));
-    (1.0 - z_j) * n_j + z_j * h_j
+    gru_combine(
+        dense_row(r.b_i, r.w_i, x),
+        dense_row(r.b_h, r.w_h, h),
+        dense_row(z.b_i, z.w_i, x),
+        dense_row(z.b_h, z.w_h, h),
+        dense_row(n.b_i, n.w_i, x),
+        dense_row(n.b_h, n.w_h, h),
+        h_j,
+    )
 }
 
-/// One step for fixed sizes: `h ← GRU(x, h)`.
+/// One step for fixed sizes: `h ← GRU(x, h)`. The six affine maps are the
+/// two blocked dense kernels (each output keeps its order, so the bits are
+/// [`gru_unit`]'s), then one elementwise pass.
 #[inline]
-pub fn gru_step<const I: usize, const H: usize>(cell: &Gru<I, H>, x: &[f32; I], h: &mut [f32; H]) {
-    let mut next = [0.0f32; H];
-    let rows = cell
-        .r
-        .w_i
-        .iter()
-        .zip(&cell.r.b_i)
-        .zip(cell.r.w_h.iter().zip(&cell.r.b_h))
-        .zip(
-            cell.z
-                .w_i
-                .iter()
-                .zip(&cell.z.b_i)
-                .zip(cell.z.w_h.iter().zip(&cell.z.b_h)),
+pub fn gru_step<
+    const I: usize,
+    const H: usize,
+    const G: usize,
+    const NI: usize,
+    const NH: usize,
+>(
+    cell: &Gru<I, H, G, NI, NH>,
+    x: &[f32; I],
+    h: &mut [f32; H],
+) {
+    const {
+        assert!(
+            H > 0 && G == 3 * H,
+            "a Gru<I, H, G, ..> has G = 3·H gate outputs"
         )
-        .zip(
-            cell.n
-                .w_i
-                .iter()
-                .zip(&cell.n.b_i)
-                .zip(cell.n.w_h.iter().zip(&cell.n.b_h)),
-        );
-    for ((out, h_j), (((r_i, r_h), (z_i, z_h)), (n_i, n_h))) in
-        next.iter_mut().zip(h.iter()).zip(rows)
-    {
-        *out = gru_unit(
-            GateRow {
-                w_i: r_i.0,
-                b_i: *r_i.1,
-                w_h: r_h.0,
-                b_h: *r_h.1,
-            },
-            GateRow {
-                w_i: z_i.0,
-                b_i: *z_i.1,
-                w_h: z_h.0,
-                b_h: *z_h.1,
-            },
-            GateRow {
-                w_i: n_i.0,
-                b_i: *n_i.1,
-                w_h: n_h.0,
-                b_h: *n_h.1,
-            },
-            x,
-            h,
-            *h_j,
-        );
+    };
+    let mut gi = [0.0f32; G];
+    dense(&cell.wi, x, &mut gi);
+    let mut gh = [0.0f32; G];
+    dense(&cell.wh, h, &mut gh);
+    let mut ci = gi.chunks_exact(H);
+    let mut ch = gh.chunks_exact(H);
+    let (Some(ir), Some(iz), Some(inn), Some(hr), Some(hz), Some(hn)) = (
+        ci.next(),
+        ci.next(),
+        ci.next(),
+        ch.next(),
+        ch.next(),
+        ch.next(),
+    ) else {
+        return;
+    };
+    let parts = ir
+        .iter()
+        .zip(hr)
+        .zip(iz.iter().zip(hz))
+        .zip(inn.iter().zip(hn));
+    for (h_j, (((i_r, h_r), (i_z, h_z)), (i_n, h_n))) in h.iter_mut().zip(parts) {
+        *h_j = gru_combine(*i_r, *h_r, *i_z, *h_z, *i_n, *h_n, *h_j);
     }
-    *h = next;
 }
 
 /// One gate of a GRU with run-time shape: `w_i` row-major `[H][I]`, `w_h`
@@ -173,13 +169,20 @@ pub fn gru_step_slice(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dense::tile;
+    use std::vec::Vec;
 
-    fn gate(wi: f32, bi: f32, wh: f32, bh: f32) -> GruGate<1, 1> {
-        GruGate {
-            w_i: [[wi]],
-            b_i: [bi],
-            w_h: [[wh]],
-            b_h: [bh],
+    /// A one-unit, one-input cell from `[(w_i, b_i, w_h, b_h)]` for r, z, n.
+    fn cell1(g: [(f32, f32, f32, f32); 3]) -> Gru<1, 1, 3, 3, 3> {
+        Gru {
+            wi: Dense {
+                w: g.map(|t| t.0),
+                b: g.map(|t| t.1),
+            },
+            wh: Dense {
+                w: g.map(|t| t.2),
+                b: g.map(|t| t.3),
+            },
         }
     }
 
@@ -190,11 +193,11 @@ mod tests {
         // z = σ(0 + 0 + 0 + 0) = 0.5
         // n = tanh(2·1 + 0 + r·(2·0.5 + 0)) = tanh(2 + σ(1))
         // h' = 0.5·n + 0.5·0.5
-        let cell = Gru {
-            r: gate(1.0, 0.0, 0.0, 0.0),
-            z: gate(0.0, 0.0, 0.0, 0.0),
-            n: gate(2.0, 0.0, 2.0, 0.0),
-        };
+        let cell = cell1([
+            (1.0, 0.0, 0.0, 0.0),
+            (0.0, 0.0, 0.0, 0.0),
+            (2.0, 0.0, 2.0, 0.0),
+        ]);
         let mut h = [0.5];
         gru_step(&cell, &[1.0], &mut h);
         let r = 1.0 / (1.0 + (-1.0f64).exp());
@@ -206,11 +209,11 @@ mod tests {
     fn uses_linear_before_reset() {
         // With b_hn ≠ 0 the PyTorch form multiplies r into (W_hn h + b_hn):
         // r = σ(−100) = 0 removes b_hn entirely, so n = tanh(0) and h' = 0.5·0 + 0.5·h.
-        let cell = Gru {
-            r: gate(0.0, -100.0, 0.0, 0.0),
-            z: gate(0.0, 0.0, 0.0, 0.0),
-            n: gate(0.0, 0.0, 0.0, 5.0),
-        };
+        let cell = cell1([
+            (0.0, -100.0, 0.0, 0.0),
+            (0.0, 0.0, 0.0, 0.0),
+            (0.0, 0.0, 0.0, 5.0),
+        ]);
         let mut h = [0.5];
         gru_step(&cell, &[0.0], &mut h);
         assert_eq!(h, [0.25]);
@@ -218,48 +221,50 @@ mod tests {
 
     #[test]
     fn slice_form_matches_array_form() {
-        let g = |s: f32| GruGate {
-            w_i: [[0.3 * s, -0.2], [0.1, 0.5 * s]],
-            b_i: [0.01, -0.02],
-            w_h: [[0.7, -0.4 * s], [0.2 * s, 0.9]],
-            b_h: [0.05, 0.03 * s],
+        // I = 3, H = 6: G = 18 outputs, blocks of 16 and 2, so a gate straddles blocks.
+        const I: usize = 3;
+        const H: usize = 6;
+        let mut s = 0x2545_f491u32;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            (s >> 8) as f32 / 16_777_216.0 * 2.0 - 1.0
         };
-        let cell = Gru {
-            r: g(1.0),
-            z: g(-0.5),
-            n: g(2.0),
+        let wi: Vec<f32> = (0..3 * H * I).map(|_| next()).collect();
+        let wh: Vec<f32> = (0..3 * H * H).map(|_| next()).collect();
+        let bi: [f32; 3 * H] = core::array::from_fn(|_| next());
+        let bh: [f32; 3 * H] = core::array::from_fn(|_| next());
+        let mut twi = [0.0; 3 * H * I];
+        tile(&wi, I, 3 * H, &mut twi);
+        let mut twh = [0.0; 3 * H * H];
+        tile(&wh, H, 3 * H, &mut twh);
+        let cell: Gru<I, H, { 3 * H }, { 3 * H * I }, { 3 * H * H }> = Gru {
+            wi: Dense { w: twi, b: bi },
+            wh: Dense { w: twh, b: bh },
         };
-        let x = [0.4, -1.3];
-        let mut h = [0.2, -0.6];
+        let x = [0.4, -1.3, 2.2];
+        let mut h = [0.2, -0.6, 0.9, -0.1, 0.0, 0.5];
         let h0 = h;
         gru_step(&cell, &x, &mut h);
-        let flat =
-            |a: &[[f32; 2]; 2]| -> std::vec::Vec<f32> { a.iter().flatten().copied().collect() };
-        let owned: std::vec::Vec<_> = [&cell.r, &cell.z, &cell.n]
-            .iter()
-            .map(|g| (flat(&g.w_i), g.b_i, flat(&g.w_h), g.b_h))
-            .collect();
-        let sl: std::vec::Vec<GateSlices<'_>> = owned
-            .iter()
-            .map(|(wi, bi, wh, bh)| GateSlices {
-                w_i: wi,
-                b_i: bi,
-                w_h: wh,
-                b_h: bh,
-            })
-            .collect();
-        let mut next = [0.0; 2];
-        gru_step_slice(sl[0], sl[1], sl[2], &x, &h0, &mut next);
-        assert_eq!(h.map(f32::to_bits), next.map(f32::to_bits));
+        let gate = |g: usize| GateSlices {
+            w_i: &wi[g * H * I..(g + 1) * H * I],
+            b_i: &bi[g * H..(g + 1) * H],
+            w_h: &wh[g * H * H..(g + 1) * H * H],
+            b_h: &bh[g * H..(g + 1) * H],
+        };
+        let mut next_h = [0.0; H];
+        gru_step_slice(gate(0), gate(1), gate(2), &x, &h0, &mut next_h);
+        assert_eq!(h.map(f32::to_bits), next_h.map(f32::to_bits));
     }
 
     #[test]
     fn state_stays_in_unit_box() {
-        let cell = Gru {
-            r: gate(50.0, 3.0, -40.0, 1.0),
-            z: gate(-30.0, 0.0, 20.0, -2.0),
-            n: gate(100.0, -7.0, 60.0, 9.0),
-        };
+        let cell = cell1([
+            (50.0, 3.0, -40.0, 1.0),
+            (-30.0, 0.0, 20.0, -2.0),
+            (100.0, -7.0, 60.0, 9.0),
+        ]);
         let mut h = [1.0];
         for k in 0..1000 {
             gru_step(&cell, &[(k as f32 * 0.37).sin() * 1e3], &mut h);

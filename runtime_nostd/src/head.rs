@@ -6,8 +6,11 @@
 //! - A NaN pre-squash value maps to the midpoint of `[low, high]`.
 //! - `categorical_argmax` skips NaN logits; all-NaN gives index 0.
 //!
-//! Every head is monotone non-decreasing in each pre-squash value, which is
-//! what lets `gpo-verify` bound an action by bounding the value before it.
+//! The clip and argmax heads are monotone non-decreasing in each pre-squash
+//! value, and so is `scale_unit`; the tanh head is monotone up to twice
+//! [`TANH_MAX_ERROR`](crate::activation::TANH_MAX_ERROR) in `t` (the runtime's
+//! tanh is an approximation), which `gpo-verify` adds when it bounds an action
+//! by bounding the value before it.
 
 use crate::activation::tanh;
 use crate::normalize::clip;
@@ -128,14 +131,17 @@ mod tests {
     }
 
     #[test]
-    fn tanh_head_is_monotone_and_in_range() {
+    fn tanh_head_is_monotone_within_its_error_and_in_range() {
         let (lo, hi) = (-0.3f32, 7.5f32);
+        // A step down in t of at most 2ε becomes at most (hi − lo)·ε plus roundings.
+        let slack = f64::from(hi - lo) * crate::activation::TANH_MAX_ERROR
+            + 4.0 * f64::from(f32::EPSILON) * 7.5;
         let mut prev = f32::NEG_INFINITY;
         for k in -20_000..=20_000 {
             let a = tanh_gaussian_mean_value(k as f32 * 1e-3, lo, hi);
             assert!((lo..=hi).contains(&a));
-            assert!(a >= prev);
-            prev = a;
+            assert!(f64::from(a) >= f64::from(prev) - slack, "{a} after {prev}");
+            prev = prev.max(a);
         }
     }
 }

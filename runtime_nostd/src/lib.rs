@@ -9,9 +9,12 @@
 //! Conventions, fixed here once:
 //! - Dense: `y[o] = b[o] + Σ_i w[o][i]·x[i]`, accumulated starting from
 //!   `b[o]`, then `i = 0, 1, …` in order, one rounding per `+` and per `×`
-//!   (Rust never fuses them into an FMA).
-//! - Transcendentals come from [`libm`] (`tanhf`, `expf`, `expm1f`), which
-//!   gave identical bits on x86_64 and the Cortex-M4F.
+//!   (Rust never fuses them into an FMA). The order between outputs is free,
+//!   so [`dense`] computes blocks of outputs at once from tiled weights.
+//! - Transcendentals (tanh, sigmoid, SiLU, ELU) are built from `+ − × ÷` and
+//!   comparisons only ([`activation`]), so every IEEE-754 target computes the
+//!   same bits and they vectorise; their errors against the exact functions
+//!   are measured over every f32 and published as constants there.
 //! - GRU: PyTorch's convention (ONNX `linear_before_reset = 1`), gates r, z, n.
 //! - NaN: kernels propagate NaN (no kernel panics, ever); the action heads are
 //!   the firewall: they always return an action inside the limits, see
@@ -19,7 +22,7 @@
 //!
 //! ```
 //! use gpo_runtime::{dense::{dense, Dense}, activation::{activate, Activation}};
-//! static LAYER: Dense<2, 1> = Dense { w: [[0.5, -1.0]], b: [0.25] };
+//! static LAYER: Dense<2, 1, 2> = Dense { w: [0.5, -1.0], b: [0.25] };
 //! let mut y = [0.0; 1];
 //! dense(&LAYER, &[2.0, 1.0], &mut y);
 //! activate(&mut y, Activation::Relu);

@@ -73,25 +73,51 @@ pub(super) fn generate(
     let mut fields = Vec::<TokenStream>::new();
     let mut inits = Vec::<TokenStream>::new();
     let mut resets = Vec::<TokenStream>::new();
-    let (mut uses_dense, mut uses_norm, mut uses_gru, mut uses_act) = (false, false, false, false);
+    let (mut uses_dense, mut uses_dense_act, mut uses_norm, mut uses_gru, mut uses_act) =
+        (false, false, false, false, false);
     let mut cur = Value::Obs;
+    let mut fused_next = false;
     for (i, layer) in model.layers.iter().enumerate() {
+        if std::mem::take(&mut fused_next) {
+            continue;
+        }
         let out = usize_lit(shape.layer_outputs[i]);
         let w = format_ident!("L{}", i);
         match layer {
-            Layer::Dense { .. } | Layer::Normalize { .. } => {
+            Layer::Dense { .. } => {
                 let x = format_ident!("x{}", i);
                 let input = cur.by_ref();
-                let kernel = if matches!(layer, Layer::Dense { .. }) {
-                    uses_dense = true;
-                    quote!(dense)
+                // A dense layer followed by an activation is one kernel call:
+                // the activation runs on each block while it is in registers.
+                let next_act = model
+                    .layers
+                    .get(i + 1)
+                    .and_then(Layer::activation)
+                    .filter(|f| *f != Activation::Identity);
+                if let Some(f) = next_act {
+                    uses_dense_act = true;
+                    fused_next = true;
+                    let f = activation_tokens(f)?;
+                    body.push(quote! {
+                        let mut #x = [0.0f32; #out];
+                        dense_act(&weights::#w, #input, &mut #x, #f);
+                    });
                 } else {
-                    uses_norm = true;
-                    quote!(normalize)
-                };
+                    uses_dense = true;
+                    body.push(quote! {
+                        let mut #x = [0.0f32; #out];
+                        dense(&weights::#w, #input, &mut #x);
+                    });
+                }
+                cur = Value::Local(x);
+            }
+            Layer::Normalize { .. } => {
+                uses_norm = true;
+                let x = format_ident!("x{}", i);
+                let input = cur.by_ref();
                 body.push(quote! {
                     let mut #x = [0.0f32; #out];
-                    #kernel(&weights::#w, #input, &mut #x);
+                    normalize(&weights::#w, #input, &mut #x);
                 });
                 cur = Value::Local(x);
             }
@@ -161,13 +187,25 @@ pub(super) fn generate(
     let mut uses = vec![];
     if uses_act {
         uses.push(quote!(
-            use gpo_runtime::activation::{activate, Activation};
+            use gpo_runtime::activation::activate;
         ));
     }
-    if uses_dense {
+    if uses_act || uses_dense_act {
         uses.push(quote!(
-            use gpo_runtime::dense::dense;
+            use gpo_runtime::activation::Activation;
         ));
+    }
+    match (uses_dense, uses_dense_act) {
+        (true, true) => uses.push(quote!(
+            use gpo_runtime::dense::{dense, dense_act};
+        )),
+        (true, false) => uses.push(quote!(
+            use gpo_runtime::dense::dense;
+        )),
+        (false, true) => uses.push(quote!(
+            use gpo_runtime::dense::dense_act;
+        )),
+        (false, false) => {}
     }
     if uses_gru {
         uses.push(quote!(

@@ -23,27 +23,42 @@ fn lit(v: f32) -> String {
 fn vector(out: &mut String, values: &[f32], indent: usize) {
     let pad = " ".repeat(indent);
     out.push_str("[\n");
+    lines(out, values, &pad);
+    out.push_str(&pad);
+    out.push(']');
+}
+
+/// `values` as lines of [`PER_LINE`] column-aligned cells, each line at `pad` + 4.
+fn lines(out: &mut String, values: &[f32], pad: &str) {
     for chunk in values.chunks(PER_LINE) {
-        out.push_str(&pad);
+        out.push_str(pad);
         out.push_str("    ");
         for v in chunk {
             let _ = write!(out, "{:>CELL$}", format!("{},", lit(*v)));
         }
         out.push('\n');
     }
-    out.push_str(&pad);
-    out.push(']');
 }
 
-/// A 2-D array literal `[rows][cols]`.
-fn matrix(out: &mut String, rows: &[Vec<f32>], indent: usize) {
+/// Row-major `rows` (`[outputs][inputs]`) in `gpo-runtime`'s tiled layout,
+/// as a flat array literal with one line per (block, input): that input's
+/// weights for the block's outputs.
+fn tiled(out: &mut String, rows: &[Vec<f32>], indent: usize) {
+    let outputs = rows.len();
+    let inputs = rows.first().map_or(0, Vec::len);
+    let flat: Vec<f32> = rows.iter().flatten().copied().collect();
+    let mut w = vec![0.0f32; flat.len()];
+    gpo_runtime::dense::tile(&flat, inputs, outputs, &mut w);
     let pad = " ".repeat(indent);
     out.push_str("[\n");
-    for row in rows {
-        out.push_str(&pad);
-        out.push_str("    ");
-        vector(out, row, indent + 4);
-        out.push_str(",\n");
+    let mut rest = w.as_slice();
+    for (block, width) in gpo_runtime::dense::blocks(outputs).enumerate() {
+        let _ = writeln!(out, "{pad}    // block {block}: {width} outputs");
+        for _ in 0..inputs {
+            let (line, tail) = rest.split_at(width.min(rest.len()));
+            rest = tail;
+            lines(out, line, &pad);
+        }
     }
     out.push_str(&pad);
     out.push(']');
@@ -55,10 +70,13 @@ fn field_vec(out: &mut String, name: &str, values: &[f32], indent: usize) {
     out.push_str(",\n");
 }
 
-fn field_mat(out: &mut String, name: &str, rows: &[Vec<f32>], indent: usize) {
-    let _ = write!(out, "{}{name}: ", " ".repeat(indent));
-    matrix(out, rows, indent);
+/// `Dense { w, b }` at `indent` for row-major `rows` and `bias`.
+fn dense_literal(out: &mut String, rows: &[Vec<f32>], bias: &[f32], indent: usize) {
+    let pad = " ".repeat(indent);
+    let _ = write!(out, "{pad}    w: ");
+    tiled(out, rows, indent + 4);
     out.push_str(",\n");
+    field_vec(out, "b", bias, indent + 4);
 }
 
 pub(super) fn generate(model: &Model, shape: &Shape, crate_name: &str) -> String {
@@ -69,13 +87,16 @@ pub(super) fn generate(model: &Model, shape: &Shape, crate_name: &str) -> String
         match layer {
             Layer::Dense { weight, bias } => {
                 uses.push("use gpo_runtime::dense::Dense;");
+                let n = din * dout;
                 let _ = writeln!(
                     body,
-                    "\n/// Layer {i}: dense {din} → {dout}; `w` is `[{dout}][{din}]`."
+                    "\n/// Layer {i}: dense {din} → {dout}; `w` holds W `[{dout}][{din}]` tiled (see `gpo_runtime::dense`)."
                 );
-                let _ = writeln!(body, "pub static L{i}: Dense<{din}, {dout}> = Dense {{");
-                field_mat(&mut body, "w", weight, 4);
-                field_vec(&mut body, "b", bias, 4);
+                let _ = writeln!(
+                    body,
+                    "pub static L{i}: Dense<{din}, {dout}, {n}> = Dense {{"
+                );
+                dense_literal(&mut body, weight, bias, 0);
                 body.push_str("};\n");
             }
             Layer::Normalize {
@@ -101,22 +122,25 @@ pub(super) fn generate(model: &Model, shape: &Shape, crate_name: &str) -> String
                 bias_ih,
                 bias_hh,
             } => {
-                uses.push("use gpo_runtime::gru::{Gru, GruGate};");
+                uses.push("use gpo_runtime::dense::Dense;");
+                uses.push("use gpo_runtime::gru::Gru;");
                 let h = dout;
+                let g = 3 * h;
                 let _ = writeln!(
                     body,
-                    "\n/// Layer {i}: GRU {din} → {h} (PyTorch gate order r, z, n; `w_i` is `[{h}][{din}]`, `w_h` is `[{h}][{h}]`)."
+                    "\n/// Layer {i}: GRU {din} → {h}; gates r, z, n stacked: `wi` is W_i `[{g}][{din}]`, `wh` is W_h `[{g}][{h}]`, both tiled."
                 );
-                let _ = writeln!(body, "pub static L{i}: Gru<{din}, {h}> = Gru {{");
-                for (g, name) in ["r", "z", "n"].iter().enumerate() {
-                    let rows = g * h..(g + 1) * h;
-                    let _ = writeln!(body, "    {name}: GruGate {{");
-                    field_mat(&mut body, "w_i", &weight_ih[rows.clone()], 8);
-                    field_vec(&mut body, "b_i", &bias_ih[rows.clone()], 8);
-                    field_mat(&mut body, "w_h", &weight_hh[rows.clone()], 8);
-                    field_vec(&mut body, "b_h", &bias_hh[rows], 8);
-                    body.push_str("    },\n");
-                }
+                let _ = writeln!(
+                    body,
+                    "pub static L{i}: Gru<{din}, {h}, {g}, {}, {}> = Gru {{",
+                    g * din,
+                    g * h
+                );
+                body.push_str("    wi: Dense {\n");
+                dense_literal(&mut body, weight_ih, bias_ih, 4);
+                body.push_str("    },\n    wh: Dense {\n");
+                dense_literal(&mut body, weight_hh, bias_hh, 4);
+                body.push_str("    },\n");
                 body.push_str("};\n");
             }
             _ => {}

@@ -224,8 +224,20 @@ mod tests {
         for (a, r) in pairs {
             for k in -50..=50 {
                 let x = k as f32 * 0.2;
+                // Train's f64 functions are exact; the runtime's are the
+                // published approximations, so they agree within those errors.
+                let tol = 1e-7 * (1.0 + f64::from(x.abs()))
+                    + match r {
+                        Activation::Tanh => gpo_runtime::activation::TANH_MAX_ERROR,
+                        Activation::Sigmoid => gpo_runtime::activation::SIGMOID_MAX_ERROR,
+                        Activation::Silu => {
+                            gpo_runtime::activation::SIGMOID_MAX_ERROR * f64::from(x.abs())
+                        }
+                        Activation::Elu(_) => gpo_runtime::activation::EXPM1_MAX_ERROR,
+                        _ => 0.0,
+                    };
                 assert!(
-                    (a.f(f64::from(x)) - f64::from(r.apply(x))).abs() < 1e-6,
+                    (a.f(f64::from(x)) - f64::from(r.apply(x))).abs() <= tol,
                     "{a:?}({x})"
                 );
             }

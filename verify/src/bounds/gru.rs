@@ -1,8 +1,9 @@
 //! One GRU step by interval arithmetic, over an input box and all hidden states `h ∈ [−1, 1]^H`.
 //!
 //! Why `[−1, 1]^H` is sound for the f32 runtime, not only in exact
-//! arithmetic: `tanhf` never leaves `[−1, 1]` and the runtime's sigmoid never
-//! leaves `[0, 1]`; `h' = fl(fl(fl(1 − z)·n) + fl(z·h))` with `|n|, |h| ≤ 1`
+//! arithmetic: the runtime's tanh never leaves `[−1, 1]` and its sigmoid never
+//! leaves `[0, 1]` (both checked over every f32 by `gpo-runtime`'s
+//! `activation_error` example and sampled in its tests); `h' = fl(fl(fl(1 − z)·n) + fl(z·h))` with `|n|, |h| ≤ 1`
 //! has `|fl(fl(1 − z)·n)| ≤ fl(1 − z)` and `|fl(z·h)| ≤ z` (rounding is
 //! monotone), and `fl(fl(1 − z) + z) ≤ 1` for every f32 `z ∈ [0, 1]` (exact for
 //! `z ≥ 1/2` by Sterbenz; otherwise `fl(1 − z) ≤ 1 − z + 2⁻²⁵`, which rounds the

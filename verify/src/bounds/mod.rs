@@ -195,14 +195,25 @@ fn f32_outward(x: f64, y: f64) -> (f32, f32) {
     (a, b)
 }
 
-/// The action interval for a pre-head interval, through the runtime's monotone head.
+/// The action interval for a pre-head interval, through the runtime's head.
+///
+/// The tanh head is `scale_unit(tanh(x))`: `scale_unit` is monotone (each f32
+/// operation is), but the runtime's tanh is only monotone within its error:
+/// for `x ∈ [a, b]`, `tanh(x) ≥ tanh_exact(a) − ε ≥ tanh(a) − 2ε`, and the
+/// same above, with `ε = TANH_MAX_ERROR`.
 pub fn head_range(head: &ActionHead, k: usize, lo: f64, hi: f64) -> [f32; 2] {
     let (a, b) = f32_outward(lo, hi);
     match head {
-        ActionHead::TanhGaussianMean { low, high } => [
-            gpo_runtime::head::tanh_gaussian_mean_value(a, low[k], high[k]),
-            gpo_runtime::head::tanh_gaussian_mean_value(b, low[k], high[k]),
-        ],
+        ActionHead::TanhGaussianMean { low, high } => {
+            let e = 2.0 * gpo_runtime::activation::TANH_MAX_ERROR;
+            let ta = f64::from(gpo_runtime::activation::tanh(a)) - e;
+            let tb = f64::from(gpo_runtime::activation::tanh(b)) + e;
+            let (ta, tb) = f32_outward(ta.max(-1.0), tb.min(1.0));
+            [
+                gpo_runtime::head::scale_unit(ta, low[k], high[k]),
+                gpo_runtime::head::scale_unit(tb, low[k], high[k]),
+            ]
+        }
         ActionHead::GaussianMean { low, high } => [
             gpo_runtime::head::gaussian_mean_value(a, low[k], high[k]),
             gpo_runtime::head::gaussian_mean_value(b, low[k], high[k]),

@@ -118,16 +118,23 @@ impl Act {
         }
     }
 
-    /// A bound on `|f32 runtime(x) − f(x)|` for outputs in `[lo, hi]`
-    /// (libm's tanhf/expf/expm1f are within 1 ulp; the rest are a few roundings).
-    pub fn f32_error(self, lo: f64, hi: f64) -> f64 {
+    /// A bound on `|runtime(x) − f(x)|` for inputs in `[l, u]` and outputs in
+    /// `[lo, hi]`. The runtime's tanh, sigmoid and `eˣ − 1` are approximations
+    /// whose largest error over every f32 is published by `gpo-runtime`
+    /// (`*_MAX_ERROR`); the rest is a few roundings of the values involved.
+    pub fn f32_error(self, l: f64, u: f64, lo: f64, hi: f64) -> f64 {
+        use gpo_runtime::activation::{EXPM1_MAX_ERROR, SIGMOID_MAX_ERROR, TANH_MAX_ERROR};
         let m = lo.abs().max(hi.abs());
+        let x = l.abs().max(u.abs());
         match self {
             Act::Relu | Act::Clip(_) => 0.0,
             Act::LeakyRelu(_) => U32 * m,
-            Act::Tanh => 4.0 * U32 * m.max(f64::MIN_POSITIVE) + 1e-45,
-            Act::Sigmoid => 8.0 * U32 * m.max(1e-38) + 1e-45,
-            Act::Silu | Act::Elu(_) => 10.0 * U32 * m.max(1e-38) + 1e-45,
+            Act::Tanh => TANH_MAX_ERROR,
+            Act::Sigmoid => SIGMOID_MAX_ERROR,
+            // x·σ(x): |x|·(σ's error) plus the product's rounding.
+            Act::Silu => SIGMOID_MAX_ERROR * x + 2.0 * U32 * m + 1e-45,
+            // α·(eˣ − 1): α times expm1's error plus the product's rounding.
+            Act::Elu(a) => a.abs() * EXPM1_MAX_ERROR + 2.0 * U32 * m + 1e-45,
         }
     }
 }

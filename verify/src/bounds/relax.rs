@@ -116,13 +116,14 @@ fn f64_slack(f: Act, l: f64, u: f64) -> f64 {
 
 /// The range of the runtime's `f` over `[l, u]`.
 pub fn range(f: Act, l: f64, u: f64) -> (f64, f64) {
-    // Every activation but SiLU is monotone: its range is [f(l), f(u)].
+    // Every exact activation but SiLU is monotone: its range is [f(l), f(u)];
+    // the runtime's is within f32_error of it.
     let (lo, hi) = if f == Act::Silu {
         extrema(f, 0.0, l, u)
     } else {
         (f.f(l), f.f(u))
     };
-    let e = f.f32_error(lo, hi) + f64_slack(f, l, u);
+    let e = f.f32_error(l, u, lo, hi) + f64_slack(f, l, u);
     let (mut lo, mut hi) = (lo - e, hi + e);
     // Monotone activations: the exact range is [f(l), f(u)]; keep what the
     // runtime can produce (saturated tanh and sigmoid stay inside ±1 and [0, 1]).
@@ -149,7 +150,7 @@ pub fn lines(f: Act, l: f64, u: f64) -> Lines {
     let k = (f.f(u) - f.f(l)) / (u - l);
     let (lo, hi) = extrema(f, k, l, u);
     let (ylo, yhi) = range(f, l, u);
-    let e = f.f32_error(ylo, yhi) + f64_slack(f, l, u);
+    let e = f.f32_error(l, u, ylo, yhi) + f64_slack(f, l, u);
     Lines {
         k,
         lo: lo - e,
