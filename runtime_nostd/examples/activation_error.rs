@@ -1,7 +1,7 @@
 //! Measures the runtime's activations against the exact functions over every f32 in their non-trivial ranges.
 //!
-//! `cargo run --release -p gpo-runtime --example activation_error` (about a
-//! minute on 2 cores). Prints, per function, the largest absolute error
+//! `cargo run --release -p gpo-runtime --example activation_error` (about
+//! three minutes on 2 cores). Prints, per function, the largest absolute error
 //! (and where), the largest step down between neighbouring floats (0 for a
 //! monotone function) and the output range; the `*_MAX_ERROR` constants in
 //! `src/activation.rs` are these figures rounded up.

@@ -117,62 +117,23 @@ pub fn elu(x: f32, alpha: f32) -> f32 {
     }
 }
 
-/// `eˣ − 1` for `x ≤ 0` (what ELU needs), from `+ − × ÷` and comparisons.
+/// `eˣ − 1` for `x ≤ 0` (what ELU needs), as `2t/(1 − t)` with `t = tanh(x/2)`.
 ///
-/// `x = n·ln 2 + r` with `n = round(x/ln 2)` (the `1.5·2²³` trick, exact in
-/// round-to-nearest) and `|r| ≤ ln 2 / 2` (Cody–Waite: `ln 2` split so
-/// `n·LN2_HI` is exact); `eʳ − 1` by its degree-7 Taylor polynomial
-/// (truncation below 2⁻²⁶ relative); `2ⁿ` by halving steps, each exact; then
-/// `eˣ − 1 = 2ⁿ·(eʳ − 1) + (2ⁿ − 1)`, which keeps the relative accuracy near
-/// 0. Exactly −1 for `x ≤ −18` (`e⁻¹⁸` is below half an ulp of 1). Error at
+/// An identity in the reals (`tanh(x/2) = (eˣ − 1)/(eˣ + 1)`), so ELU shares
+/// [`tanh`]'s arithmetic: for `x ≤ 0`, `t ∈ [−1, 0]` and `1 − t ∈ [1, 2]`
+/// (no cancellation), `x/2` is exact, and `tanh(x/2) = x/2` for tiny `x`
+/// keeps the relative accuracy near 0. Exactly −1 for `x ≤ −16`. Error at
 /// most [`EXPM1_MAX_ERROR`] (measured over every f32 `x ≤ 0`); like [`tanh`]
 /// it may step down by a few ulps. Positive `x` is treated as 0.
 #[inline(always)]
 pub fn expm1_neg(x: f32) -> f32 {
-    if x <= -18.0 {
-        return -1.0;
-    }
     let x = if x > 0.0 { 0.0 } else { x };
-    const ROUND: f32 = 12_582_912.0; // 1.5·2²³
-    let n = (x * core::f32::consts::LOG2_E + ROUND) - ROUND;
-    let r = (x - n * LN2_HI) - n * LN2_LO;
-    let q = r
-        * (1.0
-            + r * (0.5
-                + r * (1.0 / 6.0
-                    + r * (1.0 / 24.0
-                        + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
-    // 2ⁿ for n ∈ [−26, 0].
-    let mut m = n;
-    let mut s = 1.0f32;
-    if m <= -16.0 {
-        s *= 1.0 / 65_536.0;
-        m += 16.0;
-    }
-    if m <= -8.0 {
-        s *= 1.0 / 256.0;
-        m += 8.0;
-    }
-    if m <= -4.0 {
-        s *= 1.0 / 16.0;
-        m += 4.0;
-    }
-    if m <= -2.0 {
-        s *= 0.25;
-        m += 2.0;
-    }
-    if m <= -1.0 {
-        s *= 0.5;
-    }
-    s * q + (s - 1.0)
+    let t = tanh(0.5 * x);
+    2.0 * t / (1.0 - t)
 }
 
 /// Largest `|expm1_neg(x) − (eˣ − 1)|` over every f32 `x ≤ 0` (measured).
-pub const EXPM1_MAX_ERROR: f64 = 5.0e-8;
-
-/// `ln 2` split so that `n·LN2_HI` is exact for `|n| < 2⁸`.
-const LN2_HI: f32 = 0.693_145_75;
-const LN2_LO: f32 = 1.428_606_8e-6;
+pub const EXPM1_MAX_ERROR: f64 = 2.2e-7;
 
 impl Activation {
     /// Applies the activation to one value.
