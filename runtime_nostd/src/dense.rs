@@ -104,6 +104,15 @@ fn block<'w, const L: usize>(
     let Some((here, rest)) = w.split_at_checked(x.len() * L) else {
         return &[];
     };
+    #[cfg(all(feature = "arm-asm", target_arch = "arm", target_abi = "eabihf"))]
+    if let (Ok(b16), Ok(y16)) = (
+        <&[f32; 16]>::try_from(b.as_slice()),
+        <&mut [f32; 16]>::try_from(y.as_mut_slice()),
+    ) {
+        crate::arm_asm::block16(here, b16, x, y16);
+        activate_block(y, f);
+        return rest;
+    }
     let mut acc = *b;
     for (wi, xi) in here.chunks_exact(L).zip(x) {
         // A fixed-length view, so the accumulators live in registers for the
@@ -116,14 +125,20 @@ fn block<'w, const L: usize>(
         }
     }
     *y = acc;
-    // A separate pass: an activation too large to unroll, applied to `acc`
-    // directly, would make `acc` indexable memory for the whole block.
+    activate_block(y, f);
+    rest
+}
+
+/// `f` over a finished block. A separate pass: an activation too large to
+/// unroll, applied to the accumulators directly, would make them indexable
+/// memory for the whole block.
+#[inline(always)]
+fn activate_block(y: &mut [f32], f: Activation) {
     if f != Activation::Identity {
         for o in y.iter_mut() {
             *o = f.apply(*o);
         }
     }
-    rest
 }
 
 /// Splits `L` outputs (biases and results) off the front and runs their block.

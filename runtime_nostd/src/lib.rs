@@ -29,13 +29,18 @@
 //! assert_eq!(y, [0.25]); // 0.25 + 0.5·2 − 1·1
 //! ```
 #![no_std]
-#![forbid(unsafe_code)]
+// Inline assembly is opt-in (feature `arm-asm`, Cortex-M only); without it
+// the crate forbids `unsafe` outright.
+#![cfg_attr(not(feature = "arm-asm"), forbid(unsafe_code))]
+#![cfg_attr(feature = "arm-asm", deny(unsafe_code))]
 #![deny(missing_docs)]
 
 #[cfg(test)]
 extern crate std;
 
 pub mod activation;
+#[cfg(all(feature = "arm-asm", target_arch = "arm", target_abi = "eabihf"))]
+pub mod arm_asm;
 pub mod dense;
 pub mod gru;
 pub mod head;

@@ -62,7 +62,10 @@ publish = false
 [dependencies]
 cortex-m-rt = "0.7"
 gpo-board = {{ path = "{board}" }}
-gpo-runtime = {{ path = "{runtime}" }}
+# `arm-asm`: the runtime's inline-assembly dense block (the same bits, about
+# 1.3 instead of 2.25 instructions per multiply-accumulate); drop the feature
+# for the portable build.
+gpo-runtime = {{ path = "{runtime}", features = ["arm-asm"] }}
 controller = {{ package = "{name}", path = "{controller}" }}
 
 [profile.release]
