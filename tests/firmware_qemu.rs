@@ -5,7 +5,8 @@
 //! every printed action with the host's generated code and interpreter, and
 //! derives instructions per inference from SysTick, calibrated in the same
 //! run against a loop of known length. The figures are printed and written
-//! to `target/firmware/figures.txt`.
+//! to `target/firmware/figures-<build>.txt`, for the portable build and
+//! for the runtime's `arm-asm` feature.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod support;
@@ -15,6 +16,7 @@ use std::time::Duration;
 
 use gpo_export::interp::{Action, Interpreter};
 use gpo_export::model::Model;
+use gpo_export::report::ExportReport;
 use gpo_runtime::Policy;
 use gpo_verify::firmware::{self, ElfReport, Output};
 
@@ -47,7 +49,28 @@ fn panic_scan_detects_a_bounds_check() {
 
 #[test]
 fn firmware_matches_host_bits_and_has_no_panics() {
-    let elf = build_firmware(&[]);
+    check_firmware(&[]);
+}
+
+/// The runtime's `arm-asm` dense block (`vldmia` weight loads) computes the
+/// same bits, and brings the MLP fixtures to at most 3 instructions per MAC.
+#[test]
+fn arm_asm_firmware_matches_host_bits_and_has_no_panics() {
+    let per_mac = check_firmware(&["arm-asm"]);
+    for name in ["mlp", "onnx-mlp"] {
+        let v = per_mac.iter().find(|(n, _)| n == name).unwrap().1;
+        assert!(
+            v <= 3.0,
+            "{name}: {v:.2} instructions per MAC with arm-asm (issue 10's bound is 3)"
+        );
+    }
+}
+
+/// Builds the firmware with `features`, checks every printed action against
+/// the host, the ELF for panic machinery and the stack against the export
+/// report, and returns instructions per MAC by fixture.
+fn check_firmware(features: &[&str]) -> Vec<(String, f64)> {
+    let elf = build_firmware(features);
     let output = firmware::run(&elf, Duration::from_secs(300)).unwrap_or_else(|e| panic!("{e}"));
     let parsed = Output::parse(&output);
 
@@ -146,7 +169,14 @@ fn firmware_matches_host_bits_and_has_no_panics() {
         (per_tick - 40.0).abs() < 1.0,
         "expected 40 instructions per 25 MHz tick with -icount shift=0, got {per_tick}"
     );
-    let mut figures = format!("instructions per SysTick tick (calibrated): {per_tick:.2}\n");
+    let build = if features.is_empty() {
+        "portable".to_owned()
+    } else {
+        features.join("+")
+    };
+    let mut figures =
+        format!("[{build}] instructions per SysTick tick (calibrated): {per_tick:.2}\n");
+    let mut per_mac_all = Vec::new();
     for (name, macs) in [
         ("mlp", fixture_mlp::MACS),
         ("gru", fixture_gru::MACS),
@@ -155,8 +185,31 @@ fn firmware_matches_host_bits_and_has_no_panics() {
     ] {
         let per_inference = parsed.instructions(name).expect("timing line");
         let per_mac = per_inference / macs as f64;
+        let stack = parsed.stack(name).expect("stack line");
         figures += &format!(
-            "{name}: {per_inference:.0} instructions per inference, {macs} MACs, {per_mac:.2} instructions per MAC\n"
+            "{name}: {per_inference:.0} instructions per inference, {macs} MACs, {per_mac:.2} instructions per MAC; stack high-water mark {stack} B\n"
+        );
+        per_mac_all.push((name.to_owned(), per_mac));
+        assert!(stack >= 64, "{name}: the painted stack shows {stack} B");
+        // The export report's M4F estimates, calibrated against these counts.
+        let report =
+            ExportReport::new(&Model::load(&support::golden_dir(name).join("model.json")).unwrap())
+                .unwrap();
+        let k = usize::from(!features.is_empty());
+        let estimate = report.m4f_total[k] as f64;
+        figures += &format!(
+            "  export report: {estimate:.0} instructions estimated ({:+.1} %), stack at most {} B\n",
+            100.0 * (estimate / per_inference - 1.0),
+            report.stack_bytes[k]
+        );
+        assert!(
+            (estimate / per_inference - 1.0).abs() <= 0.15,
+            "{name} [{build}]: estimate {estimate:.0} vs {per_inference:.0} measured"
+        );
+        assert!(
+            stack as usize <= report.stack_bytes[k],
+            "{name} [{build}]: stack {stack} B above the report's {} B",
+            report.stack_bytes[k]
         );
         // A guard against regressions (and against a measurement that reads nothing).
         assert!(
@@ -207,5 +260,6 @@ fn firmware_matches_host_bits_and_has_no_panics() {
         "{figures}"
     );
     print!("{figures}");
-    std::fs::write(target_dir().join("figures.txt"), &figures).unwrap();
+    std::fs::write(target_dir().join(format!("figures-{build}.txt")), &figures).unwrap();
+    per_mac_all
 }

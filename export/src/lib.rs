@@ -56,6 +56,7 @@ pub mod document;
 mod error;
 pub mod freeze;
 pub mod interp;
+pub mod m4f;
 pub mod model;
 pub mod network;
 pub mod nnet;

@@ -240,6 +240,8 @@ pub struct Output {
     pub samples: Vec<Sample>,
     /// Timings in order.
     pub timings: Vec<Timing>,
+    /// `stack <name> <bytes>`: the stack high-water mark of one call, in order.
+    pub stacks: Vec<(String, u32)>,
 }
 
 fn word_bits(w: &str) -> Option<f32> {
@@ -282,6 +284,11 @@ impl Output {
                         });
                     }
                 }
+                ["stack", name, b] => {
+                    if let Ok(b) = b.parse() {
+                        out.stacks.push(((*name).to_owned(), b));
+                    }
+                }
                 [name, "reset"] => {
                     reset.insert((*name).to_owned());
                 }
@@ -321,6 +328,11 @@ impl Output {
     /// Instructions per SysTick tick, from the calibration record.
     pub fn instructions_per_tick(&self) -> Option<f64> {
         self.calib.filter(|c| c.1 > 0.0).map(|(i, t)| i / t)
+    }
+
+    /// The stack high-water mark printed for `name`, in bytes.
+    pub fn stack(&self, name: &str) -> Option<u32> {
+        self.stacks.iter().find(|(n, _)| n == name).map(|(_, b)| *b)
     }
 
     /// Instructions per call of the timed code named `name`, net of the empty loop.
@@ -401,9 +413,11 @@ mod tests {
 
     #[test]
     fn parses_the_protocol() {
-        let text = "calib 200000 5000\nmlp 3f800000 c0000000 -> 3f000000\ngru reset\ngru 00000000 -> 2\ngru 3f800000 -> 1\ntime mlp 200 1000 10\nnoise\nmlp zz -> 1\ndone\n";
+        let text = "calib 200000 5000\nmlp 3f800000 c0000000 -> 3f000000\ngru reset\ngru 00000000 -> 2\ngru 3f800000 -> 1\ntime mlp 200 1000 10\nstack mlp 712\nstack gru x\nnoise\nmlp zz -> 1\ndone\n";
         let o = Output::parse(text);
         assert_eq!(o.calib, Some((200000.0, 5000.0)));
+        assert_eq!(o.stack("mlp"), Some(712));
+        assert_eq!(o.stack("gru"), None, "a malformed record is skipped");
         assert_eq!(o.samples.len(), 3);
         assert_eq!(o.samples[0].obs, vec![1.0, -2.0]);
         assert_eq!(
