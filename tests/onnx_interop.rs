@@ -186,15 +186,7 @@ fn provenance() -> Provenance {
     }
 }
 
-fn dense(rng: &mut ChaCha8Rng, out: usize, inp: usize) -> Layer {
-    let s = 1.5 / (inp as f32).sqrt();
-    Layer::Dense {
-        weight: (0..out)
-            .map(|_| (0..inp).map(|_| rng.gen_range(-s..s)).collect())
-            .collect(),
-        bias: (0..out).map(|_| rng.gen_range(-0.2..0.2)).collect(),
-    }
-}
+use support::random_dense as dense;
 
 /// A 6-32-32-2 network with `act` after each hidden layer, a clipped
 /// normaliser in front, and `head`.

@@ -11,6 +11,17 @@ use gpo_export::network::{Layer, Network};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// A dense layer `[out][inp]` with weights uniform in ±1.5/√inp and biases in ±0.2.
+pub fn random_dense(rng: &mut ChaCha8Rng, out: usize, inp: usize) -> Layer {
+    let s = 1.5 / (inp as f32).sqrt();
+    Layer::Dense {
+        weight: (0..out)
+            .map(|_| (0..inp).map(|_| rng.gen_range(-s..s)).collect())
+            .collect(),
+        bias: (0..out).map(|_| rng.gen_range(-0.2..0.2)).collect(),
+    }
+}
+
 /// The repository root.
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
