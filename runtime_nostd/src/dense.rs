@@ -165,7 +165,9 @@ fn front<'w, 'b, 'y, const L: usize>(
 /// as soon as it is done, while it is in cache. Shape mistakes are compile errors.
 ///
 /// Always inlined, so that `f` is a constant at each call site and the
-/// block loops unroll around it.
+/// block loops unroll around it. The blocks are [`blocks`]'s widths in its
+/// order (the layout [`tile`] writes); a test runs every width against the
+/// row-major form.
 #[inline(always)]
 pub fn dense_act<const I: usize, const O: usize, const N: usize>(
     layer: &Dense<I, O, N>,

@@ -20,6 +20,11 @@
 //!   the firewall: they always return an action inside the limits, see
 //!   [`head`].
 //!
+//! Feature `arm-asm` (off by default; hard-float ARM only): the 16-output
+//! dense block in inline assembly, loading eight weights per `vldmia`, with
+//! the same `vmla.f32` arithmetic and so the same bits. Without it the crate
+//! forbids `unsafe`.
+//!
 //! ```
 //! use gpo_runtime::{dense::{dense, Dense}, activation::{activate, Activation}};
 //! static LAYER: Dense<2, 1, 2> = Dense { w: [0.5, -1.0], b: [0.25] };
