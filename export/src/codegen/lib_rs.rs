@@ -88,7 +88,7 @@ pub(super) fn generate(
                 let x = format_ident!("x{}", i);
                 let input = cur.by_ref();
                 // A dense layer followed by an activation is one kernel call:
-                // the activation runs on each block while it is in registers.
+                // the activation runs on each block of outputs as soon as it is done.
                 let next_act = model
                     .layers
                     .get(i + 1)
