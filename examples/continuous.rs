@@ -9,7 +9,6 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
 
 use gpo_train::algo::Algo;
 
@@ -25,17 +24,8 @@ const ALGOS: [Algo; 5] = [
 const EVAL_EPISODES: usize = 100;
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let seeds: u64 = args.get(1).map_or(5, |s| s.parse().unwrap());
-    let out = PathBuf::from(args.get(2).map_or("docs/results", String::as_str));
-    let tasks: Vec<String> = if args.len() > 3 {
-        args[3..].to_vec()
-    } else {
-        vec![
-            "cartpole-hard".into(),
-            "inverted-double-pendulum-hard".into(),
-        ]
-    };
+    let (seeds, out, tasks) =
+        support::seeds_out_tasks(5, &["cartpole-hard", "inverted-double-pendulum-hard"]);
     std::fs::create_dir_all(&out).unwrap();
     let mut runs = vec![];
     for task in &tasks {

@@ -82,7 +82,7 @@ fn main() {
     let jobs: Vec<(&'static str, Algo, u64)> = TASKS
         .iter()
         .flat_map(|t| {
-            Algo::ALL
+            Algo::CO_TRAINING
                 .iter()
                 .flat_map(move |a| (0..seeds).map(move |s| (*t, *a, s)))
         })
@@ -126,7 +126,7 @@ fn main() {
     writeln!(md, "Regenerate: `cargo run --release --example didactic` (hyperparameters: `TrainConfig::defaults`).\n").unwrap();
     writeln!(md, "| algorithm | TigerDoor learner | TigerDoor guider | TigerDoor-alt learner | TigerDoor-alt guider |").unwrap();
     writeln!(md, "|---|---|---|---|---|").unwrap();
-    for algo in Algo::ALL {
+    for algo in Algo::CO_TRAINING {
         let mut row = format!("| `{}` |", algo.name());
         for task in TASKS {
             let c = cell(task, algo);

@@ -56,12 +56,146 @@ fn tasks_and_algos_are_listed_one_per_line() {
             "gpo-naive",
             "gpo-penalty",
             "gpo-clip",
-            "gpo-ablation"
+            "gpo-ablation",
+            "dagger",
+            "ppo-bc-t",
+            "advisor",
+            "elf",
+            "elf-asym",
+            "l2t-ppo"
         ]
     );
     assert!(
         out.lines().all(|l| l.split_whitespace().count() > 3),
         "each with a description"
+    );
+}
+
+#[test]
+fn teacher_first_algorithms_train_from_a_ppo_teacher_on_the_full_task() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = |name: &str| t.path().join(name).to_str().unwrap().to_owned();
+    // The privileged teacher: PPO on the full-observation cart-pole, whose
+    // observation is cartpole-hard's privileged state.
+    let (code, _, err) = gpo(&[
+        "train",
+        "--task",
+        "cartpole",
+        "--algo",
+        "ppo",
+        "--steps",
+        "4096",
+        "--out",
+        &dir("teacher"),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let teacher = format!("{}/checkpoint.json", dir("teacher"));
+    for algo in [
+        "dagger", "ppo-bc-t", "advisor", "elf", "elf-asym", "l2t-ppo",
+    ] {
+        let (code, stdout, err) = gpo(&[
+            "train",
+            "--task",
+            "cartpole-hard",
+            "--algo",
+            algo,
+            "--teacher",
+            &teacher,
+            "--steps",
+            "8192",
+            "--out",
+            &dir(algo),
+            "--quiet",
+        ]);
+        assert_eq!(code, 0, "{algo}: {err}");
+        assert!(stdout.contains("learner return"), "{algo}: {stdout}");
+        let metrics = std::fs::read_to_string(format!("{}/metrics.jsonl", dir(algo))).unwrap();
+        let last: serde_json::Value =
+            serde_json::from_str(metrics.lines().last().unwrap()).unwrap();
+        // The KL between teacher and student is measured every iteration.
+        let kl = last["kl"].as_f64().unwrap();
+        assert!(kl.is_finite() && kl > 0.0, "{algo}: kl {kl}");
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(format!("{}/summary.json", dir(algo))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(summary["teacher_env_steps"], 4096, "{algo}: {summary}");
+        assert!(
+            summary["guider_return"].is_array(),
+            "the teacher is evaluated"
+        );
+    }
+    // Without a teacher, with a teacher of another system, with one that
+    // does not see the state, and with an algorithm that takes none.
+    let cases: [(&[&str], &str); 4] = [
+        (
+            &["--task", "cartpole-hard", "--algo", "dagger"],
+            "--teacher",
+        ),
+        (
+            &[
+                "--task",
+                "inverted-double-pendulum-hard",
+                "--algo",
+                "dagger",
+                "--teacher",
+                &teacher,
+            ],
+            "another system",
+        ),
+        (
+            &[
+                "--task",
+                "cartpole-hard",
+                "--algo",
+                "ppo",
+                "--teacher",
+                &teacher,
+            ],
+            "does not use a teacher",
+        ),
+        (
+            &[
+                "--task",
+                "cartpole-hard",
+                "--algo",
+                "advisor",
+                "--teacher",
+                "/nonexistent/ckpt.json",
+            ],
+            "/nonexistent/ckpt.json",
+        ),
+    ];
+    for (args, want) in cases {
+        let mut full = vec!["train", "--steps", "2048", "--quiet", "--out"];
+        let out = dir("refused");
+        full.push(&out);
+        full.extend_from_slice(args);
+        let (code, _, err) = gpo(&full);
+        assert_ne!(code, 0, "{args:?}");
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert!(!t.path().join("refused/checkpoint.json").exists());
+    }
+    let partial = format!("{}/checkpoint.json", dir("dagger"));
+    let (code, _, err) = gpo(&[
+        "train",
+        "--task",
+        "cartpole-hard",
+        "--algo",
+        "dagger",
+        "--teacher",
+        &partial,
+        "--steps",
+        "2048",
+        "--out",
+        &dir("refused"),
+        "--quiet",
+    ]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("task.obs_dim") || err.contains("guider"),
+        "{err}"
     );
 }
 

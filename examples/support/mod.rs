@@ -11,6 +11,19 @@ use gpo_train::eval::evaluate;
 use gpo_train::plot::{mean_curves, mean_std, mean_std_cell, CurveGroup};
 use gpo_train::trainer::Trainer;
 
+/// `[SEEDS [OUT_DIR [TASK…]]]` from the command line, with defaults.
+pub fn seeds_out_tasks(seeds: u64, tasks: &[&str]) -> (u64, std::path::PathBuf, Vec<String>) {
+    let args: Vec<String> = std::env::args().collect();
+    let seeds = args.get(1).map_or(seeds, |s| s.parse().unwrap());
+    let out = std::path::PathBuf::from(args.get(2).map_or("docs/results", String::as_str));
+    let tasks = if args.len() > 3 {
+        args[3..].to_vec()
+    } else {
+        tasks.iter().map(|t| (*t).to_owned()).collect()
+    };
+    (seeds, out, tasks)
+}
+
 /// One finished run.
 pub struct Run {
     pub task: String,

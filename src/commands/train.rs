@@ -43,11 +43,17 @@ pub struct TrainArgs {
     /// TOML file of hyperparameters (`gpo config --print-default` writes one; unknown keys are errors).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
+    /// The pre-trained privileged teacher of a teacher-first algorithm (dagger, ppo-bc-t,
+    /// advisor, elf, elf-asym, l2t-ppo): the checkpoint of a `ppo` run on the
+    /// full-observation task (e.g. `cartpole` for `cartpole-hard`), or of a run on
+    /// this task with a separate guider. Overrides the config's `teacher`.
+    #[arg(long, value_name = "CHECKPOINT")]
+    teacher: Option<PathBuf>,
     /// Output directory: checkpoint.json, metrics.jsonl, curves.svg, summary.json.
     #[arg(long, value_name = "DIR", required_unless_present = "resume")]
     out: Option<PathBuf>,
     /// Continue the run in DIR from its checkpoint, bit-exactly (--steps may raise the total).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "task", "algo", "seed", "noise", "config", "force"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "task", "algo", "seed", "noise", "config", "teacher", "force"])]
     resume: Option<PathBuf>,
     /// Start a new run even if DIR holds one (its checkpoint and metrics are replaced).
     #[arg(long, conflicts_with = "continue_run")]
@@ -115,6 +121,7 @@ pub(crate) struct NewRun<'a> {
     pub seed: Option<u64>,
     pub steps: Option<u64>,
     pub noise: Option<f64>,
+    pub teacher: Option<&'a Path>,
     pub fallback: (&'a str, Algo),
 }
 
@@ -137,6 +144,11 @@ impl NewRun<'_> {
         }
         if self.noise.is_some() {
             cfg.noise = self.noise;
+        }
+        if let Some(t) = self.teacher {
+            cfg.teacher = Some(t.to_path_buf());
+            cfg.validate()
+                .map_err(|message| anyhow::anyhow!("--teacher {}: {message}", t.display()))?;
         }
         cfg.validate()
             .map_err(|m| anyhow::anyhow!("invalid configuration: {m}"))?;
@@ -310,8 +322,13 @@ pub struct Summary {
     pub learner_return: [f64; 2],
     /// Learner return with the deployed (argmax or mean) action.
     pub learner_return_deterministic: [f64; 2],
-    /// Guider return with sampled actions (`None` for algorithms without a guider).
+    /// Guider return with sampled actions (`None` for algorithms without a
+    /// guider; the teacher's for the teacher-first algorithms).
     pub guider_return: Option<[f64; 2]>,
+    /// Environment steps the teacher of a teacher-first run was trained for
+    /// (its cost, on top of `env_steps`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teacher_env_steps: Option<u64>,
 }
 
 /// Evaluates a finished run and writes `dir/summary.json`.
@@ -345,6 +362,7 @@ pub(crate) fn summarize(trainer: &Trainer, dir: &Path) -> Result<Summary> {
         learner_return: learner,
         learner_return_deterministic: eval(Role::Learner, true).unwrap_or(learner),
         guider_return: eval(Role::Guider, false),
+        teacher_env_steps: trainer.agent.teacher.as_ref().map(|t| t.env_steps),
     };
     let path = dir.join(SUMMARY);
     let text = serde_json::to_string_pretty(&summary)?;
@@ -385,6 +403,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         seed: args.seed,
         steps: args.steps,
         noise: args.noise,
+        teacher: args.teacher.as_deref(),
         fallback: (DEFAULT_TASK, DEFAULT_ALGO),
     };
     let (mut trainer, dir, fresh) = match (&args.resume, &args.out) {

@@ -8,6 +8,11 @@
 //! Normalisers: a shared network's normaliser is fitted on guider and learner
 //! inputs together; separate networks have one each; the critic has its own.
 //!
+//! Teacher-first algorithms carry the loaded, frozen [`Teacher`] μ(a|s),
+//! which takes the place of the guider wherever the guider is read (its
+//! input is the privileged state `s` alone, its normaliser is frozen), and
+//! ELF carries its [`Follower`].
+//!
 //! With `memory` configured the learner (and ADVISOR's auxiliary policy,
 //! and a critic on `o` alone) are recurrent; their states live in a
 //! [`Memory`] (`[H, B]` per network) that the caller carries between steps
@@ -17,13 +22,15 @@ use nalgebra::DMatrix;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::algo::{GuiderLoss, RlWeight, Role};
+use crate::algo::{Follower as FollowerKind, RlWeight, Role};
 use crate::config::MemoryNet;
 use crate::config::TrainConfig;
 use crate::dist::{DistKind, Scale};
 use crate::env::EnvSpec;
 use crate::nets::{Act, Mlp, Net, NetCache, Param, RecurrentNet, Seq};
 use crate::normalizer::RunningNorm;
+use crate::optim::Adam;
+pub use crate::teacher::Teacher;
 use gpo_export::checkpoint::{self, ActionSpace, HeadParams, InputLayout, PolicySection};
 
 /// Indicator values of the shared layout (the paper's convention).
@@ -102,6 +109,54 @@ impl Actor {
     }
 }
 
+/// ELF's follower: a second student on the learner's input that clones the
+/// teacher on its own rollouts (alternate iterations), and the value
+/// function `V^{π_f}` whose values shape the explorer's (the learner's) rewards.
+/// It has its own optimiser, since it is updated on other iterations than the
+/// explorer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Follower {
+    /// π_f, on the learner network's (normalised) input.
+    pub actor: Actor,
+    /// `V^{π_f}`.
+    pub critic: Net,
+    /// Normaliser of the follower critic's input.
+    pub critic_norm: RunningNorm,
+    /// Whether `V^{π_f}` sees `[s, o]` (ELF-asym) or `o` (ELF).
+    pub privileged_critic: bool,
+    /// The follower's optimiser.
+    pub adam: Adam,
+}
+
+impl Follower {
+    /// Raw input of the follower's critic.
+    pub fn critic_input(&self, o: &DMatrix<f64>, s: &DMatrix<f64>) -> DMatrix<f64> {
+        if self.privileged_critic {
+            stack(&[s, o])
+        } else {
+            o.clone()
+        }
+    }
+
+    /// `V^{π_f}` for raw observations and states (`[B]`).
+    pub fn value(&self, o: &DMatrix<f64>, s: &DMatrix<f64>) -> Vec<f64> {
+        let x = self.critic_norm.apply(&self.critic_input(o, s));
+        self.critic.step(&x, None).iter().copied().collect()
+    }
+
+    /// Parameters in a fixed order (actor, critic).
+    pub fn params_mut(&mut self) -> Vec<&mut Param> {
+        self.params_and_adam().0
+    }
+
+    /// The parameters and the optimiser that steps them.
+    pub fn params_and_adam(&mut self) -> (Vec<&mut Param>, &mut Adam) {
+        let mut v = self.actor.params_mut();
+        v.extend(self.critic.params_mut());
+        (v, &mut self.adam)
+    }
+}
+
 /// Everything that is trained.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Agent {
@@ -129,6 +184,12 @@ pub struct Agent {
     pub critic_norm: RunningNorm,
     /// Whether the critic sees `[s, o]`.
     pub privileged_critic: bool,
+    /// The frozen teacher of a teacher-first algorithm (attached by the trainer).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teacher: Option<Teacher>,
+    /// ELF's follower.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub follower: Option<Follower>,
 }
 
 /// The recurrent state of every recurrent network, `[H, B]` each (`None`
@@ -229,7 +290,7 @@ impl Agent {
             log_std: exp_std.then(|| Param::new(DMatrix::zeros(dist.action_dim(), 1))),
         };
         let memory = cfg.memory.as_ref();
-        let has_guider = algo.guider != GuiderLoss::None;
+        let has_guider = algo.guider.trains_guider();
         let shared = cfg.shared && has_guider && memory.is_none();
         let learner_in = if shared { s + o + 1 } else { o };
         let learner = actor(rng, learner_in, memory);
@@ -239,6 +300,20 @@ impl Agent {
         let critic_memory = memory.filter(|_| !algo.privileged_critic);
         let critic = net(rng, critic_in, 1, 1.0, critic_memory);
         let norm = |d| RunningNorm::new(d, cfg.norm_eps, cfg.norm_clip, cfg.normalize_obs);
+        let follower = match algo.follower {
+            FollowerKind::None => None,
+            kind => {
+                let privileged = kind == FollowerKind::Privileged;
+                let input = if privileged { s + o } else { o };
+                Some(Follower {
+                    actor: actor(rng, learner_in, None),
+                    critic: net(rng, input, 1, 1.0, None),
+                    critic_norm: norm(input),
+                    privileged_critic: privileged,
+                    adam: Adam::new(cfg.lr),
+                })
+            }
+        };
         Agent {
             dist,
             shared,
@@ -252,6 +327,8 @@ impl Agent {
             critic,
             critic_norm: norm(critic_in),
             privileged_critic: algo.privileged_critic,
+            teacher: None,
+            follower,
         }
     }
 
@@ -294,9 +371,9 @@ impl Agent {
         }
     }
 
-    /// Whether a guider exists.
+    /// Whether a guider (or a teacher in its place) exists.
     pub fn has_guider(&self) -> bool {
-        self.shared || self.guider.is_some()
+        self.shared || self.guider.is_some() || self.teacher.is_some()
     }
 
     /// Zero states for `b` streams of every recurrent network.
@@ -330,10 +407,36 @@ impl Agent {
         });
         match role {
             Role::Learner => learner,
-            Role::Guider => {
-                let (actor, norm) = self.guider_parts()?;
-                Some(actor.step(&norm.apply(&self.guider_input(o, s)), None))
+            Role::Guider => match &self.teacher {
+                Some(t) => Some(t.params(o, s)),
+                None => {
+                    let (actor, norm) = self.guider_parts()?;
+                    Some(actor.step(&norm.apply(&self.guider_input(o, s)), None))
+                }
+            },
+            Role::Follower => {
+                let f = self.follower.as_ref()?;
+                Some(
+                    f.actor
+                        .predict(&self.learner_norm.apply(&self.learner_input(o))),
+                )
             }
+        }
+    }
+
+    /// The value function of the policy that collects as `role`: ELF's
+    /// follower has its own (`V^{π_f}`, feed-forward), every other role the
+    /// critic (advancing a recurrent critic's state in `mem`).
+    pub fn value_of(
+        &self,
+        role: Role,
+        o: &DMatrix<f64>,
+        s: &DMatrix<f64>,
+        mem: &mut Memory,
+    ) -> Vec<f64> {
+        match (role, &self.follower) {
+            (Role::Follower, Some(f)) => f.value(o, s),
+            _ => self.value(o, s, mem),
         }
     }
 
@@ -367,6 +470,10 @@ impl Agent {
         }
         let ci = self.critic_input(o, s);
         self.critic_norm.update(&ci);
+        if let Some(f) = self.follower.as_mut() {
+            let fi = f.critic_input(o, s);
+            f.critic_norm.update(&fi);
+        }
     }
 
     /// Every parameter, in a fixed order (learner, guider, aux, critic).

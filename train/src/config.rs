@@ -92,6 +92,13 @@ pub struct TrainConfig {
     /// The guider and a privileged critic stay feed-forward on `[s, o]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub memory: Option<MemoryNet>,
+    /// The pre-trained teacher of a teacher-first algorithm (dagger, ppo-bc-t,
+    /// advisor, elf, elf-asym, l2t-ppo): a checkpoint of a run on the
+    /// full-observation task (e.g. `ppo` on `cartpole` for `cartpole-hard`),
+    /// or of a run on this task with a separate guider. Relative to the
+    /// working directory; its weights are copied into the run's checkpoint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teacher: Option<std::path::PathBuf>,
 }
 
 /// Shape of a recurrent network (TOML: `memory = { encoder = [64], gru = 64, head = [64] }`).
@@ -317,6 +324,7 @@ impl TrainConfig {
             noise: None,
             reward_scale: 1.0,
             memory: None,
+            teacher: None,
         }
     }
 
@@ -448,6 +456,7 @@ impl TrainConfig {
                 None => {
                     let example = match *key {
                         "noise" => "0.2".to_owned(),
+                        "teacher" => "\"runs/teacher/checkpoint.json\"".to_owned(),
                         "memory" => {
                             let fields: Vec<&str> =
                                 MEMORY_NET_DOCS.iter().map(|(k, _)| *k).collect();
@@ -502,6 +511,22 @@ impl TrainConfig {
                     self.minibatches, self.num_envs
                 ));
             }
+        }
+        // A missing teacher is `Trainer::new`'s error: the command line may still supply it.
+        if let (false, Some(t)) = (self.algo.needs_teacher(), &self.teacher) {
+            return Err(format!(
+                "teacher = {:?}: algo = {:?} does not use a teacher; the teacher-first algorithms are {}",
+                t.display(),
+                self.algo.name(),
+                Algo::TEACHER_FIRST.map(|a| a.name()).join(", ")
+            ));
+        }
+        if self.algo.spec().follower != crate::algo::Follower::None && self.memory.is_some() {
+            return Err(format!(
+                "memory: algo = {:?} needs a feed-forward learner (its follower's value shapes the explorer's \
+                 rewards step by step); remove memory",
+                self.algo.name()
+            ));
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return Err(format!("lr must be positive, got {}", self.lr));

@@ -49,6 +49,7 @@ pub mod normalizer;
 pub mod optim;
 pub mod plot;
 pub mod rollout;
+pub mod teacher;
 pub mod trainer;
 
 /// Errors of the training crate.

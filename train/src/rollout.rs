@@ -23,6 +23,11 @@ pub struct Rollout {
     pub obs: DMatrix<f64>,
     /// Raw privileged states `[S, N]`.
     pub state: DMatrix<f64>,
+    /// The observation after each step `[O, N]`: the next one, or the
+    /// episode's last where it ended (ELF's shaping potential reads it).
+    pub next_obs: DMatrix<f64>,
+    /// Likewise the state after each step `[S, N]`.
+    pub next_state: DMatrix<f64>,
     /// Stored actions `[A, N]` (pre-squash sample or index).
     pub actions: DMatrix<f64>,
     /// `log β(a|·)` at collection time, `[N]`.
@@ -67,6 +72,8 @@ pub fn collect<R: Rng + ?Sized>(
         envs: b,
         obs: DMatrix::zeros(spec.obs_dim, n),
         state: DMatrix::zeros(spec.state_dim, n),
+        next_obs: DMatrix::zeros(spec.obs_dim, n),
+        next_state: DMatrix::zeros(spec.state_dim, n),
         actions: DMatrix::zeros(ad, n),
         logp_behaviour: vec![0.0; n],
         rewards: DMatrix::zeros(steps, b),
@@ -80,8 +87,8 @@ pub fn collect<R: Rng + ?Sized>(
     };
     // Values of truncated final states, filled in per step.
     let mut final_values: Vec<(usize, usize, f64)> = vec![];
+    let (mut o, mut s) = env.observe();
     for t in 0..steps {
-        let (o, s) = env.observe();
         let p = agent
             .params_of(behaviour, &o, &s, mem)
             .unwrap_or_else(|| DMatrix::zeros(agent.dist.param_dim(), b));
@@ -91,7 +98,7 @@ pub fn collect<R: Rng + ?Sized>(
             x.column_mut(j).copy_from_slice(&a);
         }
         let logp = agent.dist.log_prob(&p, &x);
-        let v = agent.value(&o, &s, mem);
+        let v = agent.value_of(behaviour, &o, &s, mem);
         let step = env.step(&agent.env_actions(&x, &spec.action));
         let base = t * b;
         r.obs.columns_mut(base, b).copy_from(&o);
@@ -103,12 +110,26 @@ pub fn collect<R: Rng + ?Sized>(
             let fo = step.final_obs.select_columns(truncated.iter());
             let fs = step.final_state.select_columns(truncated.iter());
             // The critic's state has seen `o_t`; the final observation follows it.
-            let fm = mem.select(&truncated);
-            for (k, fv) in truncated.iter().zip(agent.peek_value(&fo, &fs, &fm)) {
+            let mut fm = mem.select(&truncated);
+            for (k, fv) in truncated
+                .iter()
+                .zip(agent.value_of(behaviour, &fo, &fs, &mut fm))
+            {
                 final_values.push((t, *k, fv));
             }
         }
+        (o, s) = env.observe();
+        r.next_obs.columns_mut(base, b).copy_from(&o);
+        r.next_state.columns_mut(base, b).copy_from(&s);
         for j in 0..b {
+            if step.terminated[j] || step.truncated[j] {
+                r.next_obs
+                    .column_mut(base + j)
+                    .copy_from(&step.final_obs.column(j));
+                r.next_state
+                    .column_mut(base + j)
+                    .copy_from(&step.final_state.column(j));
+            }
             r.rewards[(t, j)] = step.reward[j];
             r.values[(t, j)] = v[j];
             r.terminated[(t, j)] = f64::from(u8::from(step.terminated[j]));
@@ -124,8 +145,7 @@ pub fn collect<R: Rng + ?Sized>(
             }
         }
     }
-    let (o, s) = env.observe();
-    let bootstrap = agent.peek_value(&o, &s, mem);
+    let bootstrap = agent.value_of(behaviour, &o, &s, &mut mem.clone());
     for t in 0..steps {
         for (j, boot) in bootstrap.iter().enumerate() {
             r.next_values[(t, j)] = if t + 1 < steps {
@@ -142,6 +162,22 @@ pub fn collect<R: Rng + ?Sized>(
 }
 
 impl Rollout {
+    /// GAE advantages and returns of this rollout, flattened to sample order.
+    pub fn advantages(&self, gamma: f64, lambda: f64) -> (Vec<f64>, Vec<f64>) {
+        let (adv, ret) = crate::algo::gae::gae(
+            crate::algo::gae::GaeInput {
+                rewards: &self.rewards,
+                values: &self.values,
+                next_values: &self.next_values,
+                terminated: &self.terminated,
+                truncated: &self.truncated,
+            },
+            gamma,
+            lambda,
+        );
+        (self.flatten(&adv), self.flatten(&ret))
+    }
+
     /// A `[T, B]` matrix flattened to sample order (`n = t·B + b`).
     pub fn flatten(&self, m: &DMatrix<f64>) -> Vec<f64> {
         let mut out = Vec::with_capacity(self.steps * self.envs);

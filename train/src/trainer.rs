@@ -8,12 +8,13 @@ use serde_json::{json, Value};
 
 use crate::agent::{Agent, Memory};
 use crate::algo::update::{update, UpdateStats};
-use crate::algo::Role;
+use crate::algo::{elf, Algo, Follower, Role};
 use crate::checkpoint::{Checkpoint, TrainState};
 use crate::config::TrainConfig;
 use crate::env::{self, EnvSpec, VecEnv};
 use crate::eval::evaluate;
 use crate::optim::Adam;
+use crate::teacher::Teacher;
 use crate::{Result, TrainError};
 use gpo_export::checkpoint::{CheckpointView, CHECKPOINT_FORMAT, CHECKPOINT_VERSION};
 
@@ -116,8 +117,17 @@ fn make_env(cfg: &TrainConfig) -> Result<Box<dyn VecEnv>> {
 }
 
 impl Trainer {
-    /// A fresh run.
+    /// A fresh run; a teacher-first algorithm's teacher is loaded from `cfg.teacher`.
     pub fn new(cfg: TrainConfig) -> Result<Self> {
+        Self::build(cfg, None)
+    }
+
+    /// A fresh run with a teacher given in memory (`cfg.teacher` is not read).
+    pub fn with_teacher(cfg: TrainConfig, teacher: Option<Teacher>) -> Result<Self> {
+        Self::build(cfg, Some(teacher))
+    }
+
+    fn build(cfg: TrainConfig, given: Option<Option<Teacher>>) -> Result<Self> {
         cfg.validate().map_err(|message| TrainError::Config {
             path: "configuration".into(),
             message,
@@ -125,7 +135,23 @@ impl Trainer {
         let env = make_env(&cfg)?;
         let spec = env.spec().clone();
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-        let agent = Agent::new(&spec, &cfg, &mut rng);
+        let mut agent = Agent::new(&spec, &cfg, &mut rng);
+        // Only a teacher-first algorithm reads a teacher (elsewhere the guider's role is the guider's).
+        agent.teacher = match (given, cfg.teacher.as_ref()) {
+            (Some(t), _) => t.filter(|_| cfg.algo.needs_teacher()),
+            (None, Some(path)) => Some(Teacher::load(path, &spec, agent.dist)?),
+            (None, None) => None,
+        };
+        if cfg.algo.needs_teacher() && agent.teacher.is_none() {
+            return Err(TrainError::Config {
+                path: "--teacher".into(),
+                message: format!(
+                    "algo = {:?} trains from a pre-trained teacher: give --teacher CHECKPOINT or \
+                     teacher = \"PATH\" (e.g. a `gpo train --algo ppo` run on the full-observation task)",
+                    cfg.algo.name()
+                ),
+            });
+        }
         Ok(Trainer {
             memory: agent.memory(cfg.num_envs),
             adam: Adam::new(cfg.lr),
@@ -213,14 +239,27 @@ impl Trainer {
         self.iteration >= self.cfg.iterations()
     }
 
+    /// Who collects this iteration: ELF's follower on even iterations, the
+    /// teacher in DAgger's first (β₁ = 1), else the algorithm's behaviour policy.
+    pub fn behaviour(&self) -> Role {
+        let spec = self.cfg.algo.spec();
+        if spec.follower != Follower::None && self.iteration % 2 == 0 {
+            Role::Follower
+        } else if self.cfg.algo == Algo::Dagger && self.iteration == 0 {
+            Role::Guider
+        } else {
+            spec.behaviour
+        }
+    }
+
     /// One iteration: rollout, update, normaliser refit, evaluation.
     pub fn step(&mut self) -> Metrics {
         let start = Instant::now();
-        let spec = self.cfg.algo.spec();
+        let behaviour = self.behaviour();
         let mut rollout = crate::rollout::collect(
             &self.agent,
             self.env.as_mut(),
-            spec.behaviour,
+            behaviour,
             self.cfg.unroll,
             &mut self.rng,
             &mut self.running,
@@ -228,14 +267,19 @@ impl Trainer {
         );
         rollout.rewards *= self.cfg.reward_scale;
         let t_rollout = start.elapsed().as_secs_f64();
-        let stats = update(
-            &mut self.agent,
-            &mut self.adam,
-            &self.cfg,
-            &rollout,
-            &mut self.alpha,
-            &mut self.rng,
-        );
+        let stats = if behaviour == Role::Follower {
+            elf::follower_update(&mut self.agent, &self.cfg, &rollout, &mut self.rng)
+        } else {
+            elf::shape(&self.agent, &mut rollout, self.cfg.gamma);
+            update(
+                &mut self.agent,
+                &mut self.adam,
+                &self.cfg,
+                &rollout,
+                &mut self.alpha,
+                &mut self.rng,
+            )
+        };
         self.agent.update_normalizers(&rollout.obs, &rollout.state);
         self.iteration += 1;
         let t_update = start.elapsed().as_secs_f64();
@@ -256,17 +300,21 @@ impl Trainer {
                 false,
             )
             .map(|r| r.mean);
-            self.guider_return = evaluate(
-                &self.agent,
-                self.cfg.task_ref(),
-                Role::Guider,
-                e,
-                seed,
-                false,
-            )
-            .map(|r| r.mean);
+            // A frozen teacher's return does not change: evaluated once.
+            let frozen = self.agent.teacher.is_some() && self.guider_return.is_some();
+            if !frozen {
+                self.guider_return = evaluate(
+                    &self.agent,
+                    self.cfg.task_ref(),
+                    Role::Guider,
+                    e,
+                    seed,
+                    false,
+                )
+                .map(|r| r.mean);
+            }
         } else {
-            match spec.behaviour {
+            match behaviour {
                 Role::Learner if behaviour_mean.is_some() => self.learner_return = behaviour_mean,
                 Role::Guider if behaviour_mean.is_some() => self.guider_return = behaviour_mean,
                 _ => {}

@@ -270,6 +270,7 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
             seed: args.seed,
             steps: args.steps,
             noise: None,
+            teacher: None,
             fallback: (DEFAULT_TASK, DEFAULT_ALGO),
         };
         Some(run.trainer()?)

@@ -14,6 +14,10 @@
 //! envs with all `T` of their steps, run by backpropagation through time
 //! from the states the rollout began with (`Seqs`).
 //!
+//! Teacher-first algorithms read a frozen teacher in the guider's place:
+//! `μ` is its prediction, no gradient reaches it, and the entropy bonus
+//! goes to the learner even where the teacher acts (L2T-PPO).
+//!
 //! Gradients flow only where the paper's stop-gradients allow: the BC term
 //! reaches the learner's parameters alone, the backtracking term the
 //! guider's alone (for a shared network both are the same weights, reached
@@ -24,7 +28,7 @@ use rand::seq::SliceRandom;
 use rand::Rng;
 use serde::Serialize;
 
-use super::gae::{self, GaeInput};
+use super::gae;
 use super::gpo::{backtrack_mask, double_clip_surrogate, support_mask, AlphaRule, MaskOn};
 use super::ppo::{clipped_surrogate, is_clipped};
 use super::{GuiderLoss, RlWeight, Role, Spec};
@@ -85,6 +89,8 @@ impl UpdateStats {
 struct Inputs {
     learner: DMatrix<f64>,
     guider: Option<DMatrix<f64>>,
+    /// The frozen teacher's `μ` over all samples.
+    teacher: Option<DMatrix<f64>>,
     critic: DMatrix<f64>,
 }
 
@@ -95,6 +101,7 @@ impl Inputs {
             guider: agent
                 .guider_parts()
                 .map(|(_, n)| n.apply(&agent.guider_input(&r.obs, &r.state))),
+            teacher: agent.teacher.as_ref().map(|t| t.params(&r.obs, &r.state)),
             critic: agent
                 .critic_norm
                 .apply(&agent.critic_input(&r.obs, &r.state)),
@@ -152,19 +159,7 @@ pub fn update<R: Rng + ?Sized>(
     rng: &mut R,
 ) -> UpdateStats {
     let spec = cfg.algo.spec();
-    let (adv, ret) = gae::gae(
-        GaeInput {
-            rewards: &r.rewards,
-            values: &r.values,
-            next_values: &r.next_values,
-            terminated: &r.terminated,
-            truncated: &r.truncated,
-        },
-        cfg.gamma,
-        cfg.gae_lambda,
-    );
-    let adv = r.flatten(&adv);
-    let ret = r.flatten(&ret);
+    let (adv, ret) = r.advantages(cfg.gamma, cfg.gae_lambda);
     let values = r.flatten(&r.values);
     let inputs = Inputs::new(agent, r);
     let n = adv.len();
@@ -272,6 +267,12 @@ fn gradients(
             }
         }
     };
+    let guider = guider.or_else(|| {
+        inputs
+            .teacher
+            .as_ref()
+            .map(|t| t.select_columns(idx.iter()))
+    });
     let logp_pi = dist.log_prob(&p_pi, &x);
     let mut d_pi = DMatrix::zeros(p_pi.nrows(), m);
 
@@ -284,22 +285,27 @@ fn gradients(
         aux.backward(&cache_aux, &g_aux);
         w_bc = kl_aux
             .iter()
-            .map(|k| (-cfg.advisor_alpha * k).exp())
+            .map(|k| advisor_weight(*k, cfg.advisor_alpha))
             .collect();
         st.advisor_w = w_bc.iter().sum::<f64>() * inv_m;
     }
 
-    let mut d_mu = guider.as_ref().map(|p| DMatrix::zeros(p.nrows(), m));
-    if let (Some(p_mu), Some(d_mu)) = (guider.as_ref(), d_mu.as_mut()) {
-        let logp_mu = dist.log_prob(p_mu, &x);
-        let kl = dist.kl(p_mu, &p_pi);
-        st.kl = kl.iter().sum::<f64>() * inv_m;
+    if let Some(p_mu) = guider.as_ref() {
+        st.kl = dist.kl(p_mu, &p_pi).iter().sum::<f64>() * inv_m;
         // Learner BC: ∂/∂π of KL(μ̂ ‖ π), μ held fixed.
         if spec.learner_bc {
             let w: Vec<f64> = w_bc.iter().map(|w| w * inv_m).collect();
             let (_, g_q) = dist.kl_grad(p_mu, &p_pi, &w);
             d_pi += g_q;
         }
+    }
+    // Only a trained guider receives gradients (a frozen teacher has none).
+    let mut d_mu = guider
+        .as_ref()
+        .filter(|_| spec.guider.trains_guider())
+        .map(|p| DMatrix::zeros(p.nrows(), m));
+    if let (Some(p_mu), Some(d_mu)) = (guider.as_ref(), d_mu.as_mut()) {
+        let logp_mu = dist.log_prob(p_mu, &x);
         // Guider RL term.
         let mut dlogp_mu = vec![0.0; m];
         let mut kl_w = vec![0.0; m];
@@ -334,7 +340,7 @@ fn gradients(
                 GuiderLoss::Ppo => {
                     clipped_surrogate(logp_mu[b], logp_b[b], adv[b], cfg.clip_eps, f64::INFINITY).1
                 }
-                GuiderLoss::None => 0.0,
+                GuiderLoss::None | GuiderLoss::Teacher => 0.0,
             };
             dlogp_mu[b] = -g * inv_m;
         }
@@ -374,20 +380,22 @@ fn gradients(
             .collect();
         d_pi += dist.log_prob_grad(&p_pi, &x, &dlogp);
     }
-    if spec.behaviour == Role::Learner {
+    // The learner's ratio to β where it acts or no guider is trained (a frozen teacher's is 1).
+    if spec.behaviour == Role::Learner || !spec.guider.trains_guider() {
         behaviour_stats(&mut st, &logp_pi, &logp_b, cfg.clip_eps);
     }
 
-    // Entropy bonus on the behaviour policy.
-    let behaviour_p = match (spec.behaviour, guider.as_ref()) {
-        (Role::Guider, Some(p)) => p,
+    // Entropy bonus on the behaviour policy (on the learner where a frozen teacher acts).
+    let guider_bonus = spec.behaviour == Role::Guider && spec.guider.trains_guider();
+    let behaviour_p = match (guider_bonus, guider.as_ref()) {
+        (true, Some(p)) => p,
         _ => &p_pi,
     };
     st.entropy = dist.entropy(behaviour_p).iter().sum::<f64>() * inv_m;
     if cfg.ent_coef != 0.0 {
         let g = dist.entropy_grad(behaviour_p, &vec![-cfg.ent_coef * inv_m; m]);
-        match (spec.behaviour, d_mu.as_mut()) {
-            (Role::Guider, Some(d)) => *d += g,
+        match (guider_bonus, d_mu.as_mut()) {
+            (true, Some(d)) => *d += g,
             _ => d_pi += g,
         }
     }
@@ -427,6 +435,13 @@ fn gradients(
     );
     st.value_loss = value_loss;
     st
+}
+
+/// ADVISOR's per-sample weight of cloning, `w = exp(−α·KL(μ ‖ π_aux))`
+/// (PPO gets `1 − w`): near 1 where the auxiliary imitation policy, which
+/// sees what the learner sees, can follow the teacher, near 0 where it cannot.
+pub fn advisor_weight(kl_teacher_aux: f64, alpha: f64) -> f64 {
+    (-alpha * kl_teacher_aux).exp()
 }
 
 /// How the actors' forward passes were run, for their backward passes.
@@ -521,6 +536,7 @@ mod tests {
             guider,
             learner_bc,
             learner_rl: RlWeight::Zero,
+            follower: crate::algo::Follower::None,
         };
         let n = r.steps * r.envs;
         let zeros = vec![0.0; n];
@@ -539,6 +555,280 @@ mod tests {
             alpha,
         );
         inputs
+    }
+
+    /// A random teacher on `[s, o]`: a separate guider of a fresh `ppo-bc`
+    /// agent, weights perturbed so that it differs from any learner.
+    fn random_teacher(
+        spec: &crate::env::EnvSpec,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> crate::teacher::Teacher {
+        let mut source_cfg = TrainConfig::defaults(&spec.name, Algo::PpoBc);
+        source_cfg.shared = false;
+        let source = Agent::new(spec, &source_cfg, rng);
+        let mut guider = source.guider.unwrap();
+        for p in guider.params_mut() {
+            p.value = p.value.map(|v| v + rng.gen_range(-1.0..1.0));
+        }
+        crate::teacher::Teacher {
+            actor: guider,
+            norm: source.guider_norm.unwrap(),
+            input: crate::teacher::TeacherInput::StateObs,
+            source: "test".into(),
+            task: spec.name.clone(),
+            algo: "ppo-bc".into(),
+            env_steps: 0,
+        }
+    }
+
+    /// A TigerDoor agent for `algo` with a frozen teacher (a random separate
+    /// guider on `[s, o]`) and a rollout collected by its behaviour policy.
+    fn teacher_setup(algo: Algo) -> (Agent, TrainConfig, Rollout) {
+        let mut cfg = TrainConfig::defaults("tigerdoor", algo);
+        cfg.num_envs = 4;
+        cfg.unroll = 8;
+        cfg.vf_coef = 0.0;
+        cfg.ent_coef = 0.0;
+        let mut env = env::make("tigerdoor", cfg.num_envs, 1, None).unwrap();
+        let spec = env.spec().clone();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut agent = Agent::new(&spec, &cfg, &mut rng);
+        agent.teacher = Some(random_teacher(&spec, &mut rng));
+        let mut running = vec![0.0; cfg.num_envs];
+        let mut mem = agent.memory(cfg.num_envs);
+        let r = collect(
+            &agent,
+            env.as_mut(),
+            algo.spec().behaviour,
+            cfg.unroll,
+            &mut rng,
+            &mut running,
+            &mut mem,
+        );
+        (agent, cfg, r)
+    }
+
+    /// The learner's (and aux's) gradients of `spec`'s loss on samples `idx`, with fixed non-zero advantages.
+    fn teacher_grads(
+        agent: &mut Agent,
+        cfg: &TrainConfig,
+        r: &Rollout,
+        spec: Spec,
+        idx: &[usize],
+    ) -> (Vec<f64>, UpdateStats) {
+        let n = r.steps * r.envs;
+        let adv: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+        let inputs = Inputs::new(agent, r);
+        let st = gradients(
+            agent,
+            cfg,
+            &spec,
+            r,
+            &inputs,
+            &adv,
+            &adv,
+            idx,
+            &Seqs::default(),
+            0.0,
+        );
+        let g = agent
+            .learner
+            .params_mut()
+            .iter()
+            .flat_map(|p| p.grad.iter().copied().collect::<Vec<_>>())
+            .collect();
+        (g, st)
+    }
+
+    fn close(a: &[f64], b: &[f64]) -> bool {
+        a.iter()
+            .zip(b)
+            .all(|(x, y)| (x - y).abs() < 1e-12 * (1.0 + x.abs()))
+    }
+
+    fn with(algo: Algo, bc: bool, rl: RlWeight) -> Spec {
+        Spec {
+            learner_bc: bc,
+            learner_rl: rl,
+            ..algo.spec()
+        }
+    }
+
+    #[test]
+    fn dagger_is_cloning_of_the_teacher_alone() {
+        // DAgger's learner loss is KL(μ ‖ π) on the states it visits: its
+        // gradient is π − μ in the logits, per sample, and nothing else.
+        let (mut agent, cfg, r) = teacher_setup(Algo::Dagger);
+        let all: Vec<usize> = (0..r.steps * r.envs).collect();
+        let (g, st) = teacher_grads(&mut agent, &cfg, &r, Algo::Dagger.spec(), &all);
+        assert!(g.iter().any(|v| *v != 0.0));
+        // Hand-worked: the output layer's bias gradient is mean(π − μ).
+        let inputs = Inputs::new(&agent, &r);
+        let p_pi = agent.learner.predict(&inputs.learner);
+        let p_mu = inputs.teacher.as_ref().unwrap();
+        let m = all.len() as f64;
+        let mut want = [0.0; 3];
+        for b in 0..all.len() {
+            let (lp, lm) = (
+                categorical::log_softmax(&p_pi, b),
+                categorical::log_softmax(p_mu, b),
+            );
+            for k in 0..3 {
+                want[k] += (lp[k].exp() - lm[k].exp()) / m;
+            }
+        }
+        let bias = agent.learner.net.params().last().unwrap().grad.clone();
+        for k in 0..3 {
+            assert!(
+                (bias[k] - want[k]).abs() < 1e-12,
+                "{k}: {} vs {}",
+                bias[k],
+                want[k]
+            );
+        }
+        // The measured KL is the teacher's: mean KL(μ ‖ π).
+        let kl = agent.dist.kl(p_mu, &p_pi).iter().sum::<f64>() / m;
+        assert!((st.kl - kl).abs() < 1e-12);
+        // β₁ = 1: the teacher collects the first iteration, the learner the rest.
+        let cfg = TrainConfig::defaults("tigerdoor", Algo::Dagger);
+        let mut t = crate::trainer::Trainer::with_teacher(cfg, agent.teacher.clone()).unwrap();
+        assert_eq!(t.behaviour(), Role::Guider);
+        t.step();
+        assert_eq!(t.behaviour(), Role::Learner);
+    }
+
+    #[test]
+    fn ppo_bc_t_and_l2t_ppo_add_ppo_and_cloning() {
+        // Both are PPO on the learner plus KL(μ ‖ π): the gradient is the sum of the two parts.
+        for algo in [Algo::PpoBcT, Algo::L2tPpo] {
+            let (mut agent, cfg, r) = teacher_setup(algo);
+            let all: Vec<usize> = (0..r.steps * r.envs).collect();
+            let (g, _) = teacher_grads(&mut agent, &cfg, &r, algo.spec(), &all);
+            let (g_rl, _) =
+                teacher_grads(&mut agent, &cfg, &r, with(algo, false, RlWeight::One), &all);
+            let (g_bc, _) =
+                teacher_grads(&mut agent, &cfg, &r, with(algo, true, RlWeight::Zero), &all);
+            let sum: Vec<f64> = g_rl.iter().zip(&g_bc).map(|(a, b)| a + b).collect();
+            assert!(close(&g, &sum), "{}", algo.name());
+            assert!(g_rl.iter().any(|v| *v != 0.0) && g_bc.iter().any(|v| *v != 0.0));
+        }
+        // L2T-PPO's data is the teacher's: the behaviour log-probabilities are μ's.
+        let (agent, _, r) = teacher_setup(Algo::L2tPpo);
+        let t = agent.teacher.as_ref().unwrap();
+        let logp = agent.dist.log_prob(&t.params(&r.obs, &r.state), &r.actions);
+        assert!(close(&logp, &r.logp_behaviour));
+        // PPO+BC-t's are the learner's.
+        let (agent, _, r) = teacher_setup(Algo::PpoBcT);
+        let x = agent.learner_norm.apply(&agent.learner_input(&r.obs));
+        let logp = agent.dist.log_prob(&agent.learner.predict(&x), &r.actions);
+        assert!(close(&logp, &r.logp_behaviour));
+    }
+
+    #[test]
+    fn advisor_weight_is_exp_of_minus_alpha_kl() {
+        // μ = (0.9, 0.1), π_aux = (0.5, 0.5): KL = 0.9 ln 1.8 + 0.1 ln 0.2 = 0.368064;
+        // α = 10 → w = e^−3.68064 = 0.025207.
+        let kl = 0.9 * 1.8f64.ln() + 0.1 * 0.2f64.ln();
+        assert!((kl - 0.368_064).abs() < 1e-6);
+        assert!((advisor_weight(kl, 10.0) - 0.025_207).abs() < 1e-6);
+        assert_eq!(advisor_weight(0.0, 10.0), 1.0);
+        // On one sample the learner's gradient is w·BC + (1 − w)·PPO, with
+        // w from the teacher and the auxiliary policy.
+        let (mut agent, cfg, r) = teacher_setup(Algo::Advisor);
+        for i in [0, 5, 17] {
+            let (g, st) = teacher_grads(&mut agent, &cfg, &r, Algo::Advisor.spec(), &[i]);
+            let inputs = Inputs::new(&agent, &r);
+            let p_aux = agent
+                .aux
+                .as_ref()
+                .unwrap()
+                .predict(&inputs.learner.columns(i, 1).into_owned());
+            let p_mu = inputs.teacher.as_ref().unwrap().columns(i, 1).into_owned();
+            let w = advisor_weight(agent.dist.kl(&p_mu, &p_aux)[0], cfg.advisor_alpha);
+            assert!((st.advisor_w - w).abs() < 1e-12);
+            let (g_rl, _) = teacher_grads(
+                &mut agent,
+                &cfg,
+                &r,
+                with(Algo::Advisor, false, RlWeight::One),
+                &[i],
+            );
+            // Unweighted cloning: the same loss without the auxiliary policy.
+            let aux = agent.aux.take();
+            let (g_bc, _) = teacher_grads(
+                &mut agent,
+                &cfg,
+                &r,
+                with(Algo::Advisor, true, RlWeight::Zero),
+                &[i],
+            );
+            agent.aux = aux;
+            let mix: Vec<f64> = g_rl
+                .iter()
+                .zip(&g_bc)
+                .map(|(a, b)| (1.0 - w) * a + w * b)
+                .collect();
+            assert!(close(&g, &mix), "sample {i}, w {w}");
+        }
+    }
+
+    #[test]
+    fn elf_follower_clones_the_teacher_and_leaves_the_explorer_alone() {
+        for algo in [Algo::Elf, Algo::ElfAsym] {
+            let (mut agent, mut cfg, _) = teacher_setup(algo);
+            cfg.vf_coef = 0.5;
+            let mut env = env::make("tigerdoor", cfg.num_envs, 3, None).unwrap();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+            let mut running = vec![0.0; cfg.num_envs];
+            let mut mem = agent.memory(cfg.num_envs);
+            let r = collect(
+                &agent,
+                env.as_mut(),
+                Role::Follower,
+                cfg.unroll,
+                &mut rng,
+                &mut running,
+                &mut mem,
+            );
+            // The follower collected: its log-probabilities and its own value V^{π_f}.
+            let f = agent.follower.as_ref().unwrap();
+            let x = agent.learner_norm.apply(&agent.learner_input(&r.obs));
+            assert!(close(
+                &agent.dist.log_prob(&f.actor.predict(&x), &r.actions),
+                &r.logp_behaviour
+            ));
+            let v = f.value(&r.obs, &r.state);
+            assert!(close(
+                &v[..r.envs],
+                &r.values.row(0).iter().copied().collect::<Vec<_>>()
+            ));
+            // ELF-asym's V^{π_f} reads [s, o], ELF's o.
+            let width = if algo == Algo::ElfAsym {
+                agent.state_dim + agent.obs_dim
+            } else {
+                agent.obs_dim
+            };
+            assert_eq!(f.critic_input(&r.obs, &r.state).nrows(), width);
+            let explorer = agent.learner.clone();
+            let critic = agent.critic.clone();
+            let kl = |a: &Agent| {
+                let t = a.teacher.as_ref().unwrap().params(&r.obs, &r.state);
+                let p = a.follower.as_ref().unwrap().actor.predict(&x);
+                a.dist.kl(&t, &p).iter().sum::<f64>()
+            };
+            let before = kl(&agent);
+            for _ in 0..5 {
+                crate::algo::elf::follower_update(&mut agent, &cfg, &r, &mut rng);
+            }
+            assert!(
+                kl(&agent) < 0.9 * before,
+                "{}: {before} → {}",
+                algo.name(),
+                kl(&agent)
+            );
+            assert_eq!(agent.learner, explorer);
+            assert_eq!(agent.critic, critic);
+        }
     }
 
     #[test]
@@ -600,7 +890,11 @@ mod tests {
         });
         let mut env = env::make(&cfg.task, cfg.num_envs, 2, None).unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
-        let agent = Agent::new(&env.spec().clone(), &cfg, &mut rng);
+        let spec = env.spec().clone();
+        let mut agent = Agent::new(&spec, &cfg, &mut rng);
+        if algo.needs_teacher() {
+            agent.teacher = Some(random_teacher(&spec, &mut rng));
+        }
         let mut running = vec![0.0; cfg.num_envs];
         let mut mem = agent.memory(cfg.num_envs);
         let behaviour = algo.spec().behaviour;
@@ -653,7 +947,11 @@ mod tests {
 
     #[test]
     fn every_algorithm_updates_a_recurrent_learner() {
-        for algo in Algo::ALL {
+        // ELF's follower shapes rewards step by step and needs a feed-forward learner.
+        let recurrent = Algo::ALL
+            .into_iter()
+            .filter(|a| a.spec().follower == crate::algo::Follower::None);
+        for algo in recurrent {
             let (mut agent, cfg, r) = recurrent_setup(algo);
             let before = agent.learner.clone();
             let mut adam = Adam::new(cfg.lr);

@@ -1,0 +1,429 @@
+//! Regenerates `docs/results/teacher.md` and its plots: the teacher-first baselines against co-training, and the paper's ablations.
+//!
+//! `cargo run --release --example teacher [-- SEEDS [OUT_DIR [TASK[:N]…]]]`
+//! (defaults: 5 seeds, `docs/results`, `cartpole-hard
+//! inverted-double-pendulum-hard cartpole-easy:3 ablations:2`; `:N` gives a
+//! task its own seed count, and the word `ablations` runs the ablation
+//! configurations of `docs/configs/ablations/` on `cartpole-easy`).
+//!
+//! For each task's system and seed, a privileged teacher is trained first:
+//! `ppo` on the full-observation task (whose observation is the student's
+//! privileged state), with the students' own budget — the teacher's cost,
+//! on top of the student's. Every student, teacher-first or co-training,
+//! then trains for the task's default env steps (`TrainConfig::defaults`).
+//!
+//! Finished runs are cached as JSON under `target/teacher-runs/`, so
+//! several invocations on disjoint tasks can run side by side and a last
+//! one writes the report from the cache (`OUT_DIR/teacher.md`, so give
+//! the partial invocations another OUT_DIR); delete the directory to start over.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use gpo_train::algo::{Algo, Role};
+use gpo_train::config::TrainConfig;
+use gpo_train::env::physics::Level;
+use gpo_train::eval::evaluate;
+use gpo_train::plot::{self, mean_series, mean_std, mean_std_cell};
+use gpo_train::trainer::Trainer;
+use serde::{Deserialize, Serialize};
+
+mod support;
+
+const CACHE: &str = "target/teacher-runs";
+const EVAL_EPISODES: usize = 100;
+const ABLATION_TASK: &str = "cartpole-easy";
+
+/// The comparison: the six teacher-first baselines. The co-training rows
+/// on the same tasks (PPO, PPO-asym, GPO-naive, GPO-penalty, GPO-clip),
+/// same configurations and seeds, are `continuous.md`'s.
+const ALGOS: [Algo; 6] = Algo::TEACHER_FIRST;
+
+/// The ablation rows: (label, algorithm, configuration file under
+/// `docs/configs/ablations/`, or none for the defaults).
+const ABLATIONS: [(&str, Algo, Option<&str>); 11] = [
+    (
+        "GPO-clip, RL off (supervision only)",
+        Algo::GpoClip,
+        Some("gpo-clip-rl-off.toml"),
+    ),
+    ("PPO+BC (supervision only)", Algo::PpoBc, None),
+    ("PPO-asym (RL only)", Algo::PpoAsym, None),
+    (
+        "GPO-ablation (RL only, guider's data)",
+        Algo::GpoAblation,
+        None,
+    ),
+    (
+        "GPO-penalty, d_targ 0.001 (default)",
+        Algo::GpoPenalty,
+        None,
+    ),
+    (
+        "GPO-penalty, d_targ 0.01",
+        Algo::GpoPenalty,
+        Some("gpo-penalty-kl-0.01.toml"),
+    ),
+    (
+        "GPO-penalty, d_targ 0.1",
+        Algo::GpoPenalty,
+        Some("gpo-penalty-kl-0.1.toml"),
+    ),
+    (
+        "GPO-clip, δ 0.05",
+        Algo::GpoClip,
+        Some("gpo-clip-delta-0.05.toml"),
+    ),
+    ("GPO-clip, δ 0.1 (default)", Algo::GpoClip, None),
+    (
+        "GPO-clip, δ 0.3",
+        Algo::GpoClip,
+        Some("gpo-clip-delta-0.3.toml"),
+    ),
+    (
+        "GPO-clip, separate networks",
+        Algo::GpoClip,
+        Some("gpo-clip-separate.toml"),
+    ),
+];
+
+/// One finished run, as cached.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Run {
+    task: String,
+    /// Algorithm name, or the ablation's label.
+    label: String,
+    seed: u64,
+    /// Learner return (sampled actions), 100 episodes.
+    learner: f64,
+    /// The guider's, or for teacher-first runs the teacher's.
+    guider: Option<f64>,
+    /// `(env steps, learner return)` at each in-training evaluation.
+    curve: Vec<(f64, f64)>,
+    /// `(env steps, mean KL(μ ‖ π))` every iteration the learner was
+    /// updated: teacher–student for teacher-first runs, guider–learner for GPO.
+    kl: Vec<(f64, f64)>,
+    steps: u64,
+    /// Training seconds (wall).
+    seconds: f64,
+}
+
+fn cache_path(task: &str, label: &str, seed: u64) -> PathBuf {
+    let slug: String = label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    PathBuf::from(CACHE)
+        .join(task)
+        .join(slug)
+        .join(format!("seed-{seed}.json"))
+}
+
+fn cached(task: &str, label: &str, seed: u64) -> Option<Run> {
+    let text = std::fs::read_to_string(cache_path(task, label, seed)).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+fn store(run: &Run) {
+    let path = cache_path(&run.task, &run.label, run.seed);
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    std::fs::write(path, serde_json::to_string(run).unwrap()).unwrap();
+}
+
+/// Trains `cfg` to the end and evaluates it; cached under `(task, label, seed)`.
+fn train(cfg: TrainConfig, label: &str, save: Option<&Path>) -> Run {
+    if let Some(r) = cached(&cfg.task, label, cfg.seed) {
+        if save.is_none_or(|p| p.exists()) {
+            return r;
+        }
+    }
+    let start = std::time::Instant::now();
+    let mut t = Trainer::new(cfg.clone()).unwrap();
+    let (mut curve, mut kl) = (vec![], vec![]);
+    while !t.done() {
+        // ELF's follower iterations measure the follower; the curve follows the deployed explorer.
+        let explorer = t.behaviour() != Role::Follower;
+        let m = t.step();
+        if explorer {
+            kl.push((m.env_steps as f64, m.stats.kl));
+        }
+        if m.iteration % t.cfg.eval_every == 0 {
+            if let Some(l) = m.learner_return {
+                curve.push((m.env_steps as f64, l));
+            }
+        }
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    if let Some(p) = save {
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        t.checkpoint().save(p).unwrap();
+    }
+    let eval = |role| {
+        evaluate(
+            &t.agent,
+            t.cfg.task_ref(),
+            role,
+            EVAL_EPISODES,
+            1_000 + cfg.seed,
+            false,
+        )
+        .map(|r| r.mean)
+    };
+    let run = Run {
+        task: cfg.task.clone(),
+        label: label.to_owned(),
+        seed: cfg.seed,
+        learner: eval(Role::Learner).unwrap(),
+        guider: eval(Role::Guider),
+        curve,
+        kl,
+        steps: t.env_steps(),
+        seconds,
+    };
+    eprintln!(
+        "{} {label} seed {}: learner {:.1} guider {:?} ({:.0} s)",
+        run.task,
+        run.seed,
+        run.learner,
+        run.guider.map(|g| (g * 10.0).round() / 10.0),
+        run.seconds
+    );
+    store(&run);
+    run
+}
+
+/// The teacher of `task`'s system for `seed`: PPO on the full observation,
+/// the student task's budget. Returns the run and its checkpoint.
+fn teacher(task: &str, seed: u64) -> (Run, PathBuf) {
+    let (base, _) = Level::split(task);
+    let student_steps = TrainConfig::defaults(task, Algo::Ppo).total_steps;
+    let mut cfg = TrainConfig::defaults(base, Algo::Ppo);
+    cfg.seed = seed;
+    cfg.total_steps = student_steps;
+    let ckpt = PathBuf::from(CACHE)
+        .join("teachers")
+        .join(base)
+        .join(format!("seed-{seed}"))
+        .join("checkpoint.json");
+    (train(cfg, "teacher", Some(&ckpt)), ckpt)
+}
+
+fn config(task: &str, algo: Algo, seed: u64, file: Option<&str>) -> TrainConfig {
+    let mut cfg = match file {
+        Some(f) => {
+            let path = Path::new("docs/configs/ablations").join(f);
+            let text = std::fs::read_to_string(&path).unwrap();
+            TrainConfig::resolve(
+                Some((&text, &path.display().to_string())),
+                Some(task),
+                Some(algo),
+            )
+            .unwrap()
+        }
+        None => TrainConfig::defaults(task, algo),
+    };
+    cfg.seed = seed;
+    cfg
+}
+
+fn cell<'a>(runs: &'a [Run], task: &str, label: &str) -> Vec<&'a Run> {
+    runs.iter()
+        .filter(|r| r.task == task && r.label == label)
+        .collect()
+}
+
+fn values(runs: &[&Run], f: impl Fn(&Run) -> Option<f64>) -> Vec<f64> {
+    runs.iter().filter_map(|r| f(r)).collect()
+}
+
+/// A task's table, return plot and KL plot.
+fn section(md: &mut String, out: &Path, task: &str, runs: &[Run], teachers: &[Run]) {
+    let steps = cell(runs, task, ALGOS[0].name())
+        .first()
+        .map_or(0, |r| r.steps);
+    let seeds = cell(runs, task, ALGOS[0].name()).len();
+    let (base, _) = Level::split(task);
+    // This section's seeds' teachers (cartpole's serve both cart-pole tasks).
+    let t: Vec<&Run> = cell(teachers, base, "teacher")
+        .into_iter()
+        .filter(|r| (r.seed as usize) < seeds)
+        .collect();
+    let t_ret = values(&t, |r| Some(r.learner));
+    let (t_mean, _) = mean_std(&t_ret);
+    let t_steps = t.first().map_or(0, |r| r.steps);
+    writeln!(
+        md,
+        "## `{task}` ({steps} env steps per student, {seeds} seeds)\n"
+    )
+    .unwrap();
+    writeln!(
+        md,
+        "Teacher: `ppo` on `{base}` (full observation), {t_steps} env steps each — the teacher-first \
+         rows' extra cost — return {} on `{base}`.\n",
+        mean_std_cell(&t_ret, 1)
+    )
+    .unwrap();
+    writeln!(
+        md,
+        "| algorithm | learner | ÷ teacher | guider (teacher-first: the teacher, on `{task}`) | final KL(μ ‖ π) | env steps incl. teacher | wall s |"
+    )
+    .unwrap();
+    writeln!(md, "|---|---|---|---|---|---|---|").unwrap();
+    for algo in ALGOS {
+        let c = cell(runs, task, algo.name());
+        let l = values(&c, |r| Some(r.learner));
+        let ratio: Vec<f64> = l.iter().map(|v| v / t_mean).collect();
+        let g = values(&c, |r| r.guider);
+        let kl = values(&c, |r| r.kl.last().map(|p| p.1));
+        let total = steps + t_steps;
+        let (secs, _) = mean_std(&values(&c, |r| Some(r.seconds)));
+        writeln!(
+            md,
+            "| `{}` | {} | {} | {} | {} | {total} | {secs:.0} |",
+            algo.name(),
+            mean_std_cell(&l, 1),
+            mean_std_cell(&ratio, 2),
+            mean_std_cell(&g, 1),
+            mean_std_cell(&kl, 3),
+        )
+        .unwrap();
+    }
+    writeln!(
+        md,
+        "\n![{task} returns](teacher-{task}.svg)\n\n![{task} KL](teacher-kl-{task}.svg)\n"
+    )
+    .unwrap();
+    let series = |metric: fn(&Run) -> &[(f64, f64)], algos: &[Algo]| -> Vec<plot::Series> {
+        algos
+            .iter()
+            .map(|a| {
+                let c = cell(runs, task, a.name());
+                let curves: Vec<&[(f64, f64)]> = c.iter().map(|r| metric(r)).collect();
+                mean_series(a.name(), &curves)
+            })
+            .collect()
+    };
+    plot::curves(
+        &out.join(format!("teacher-{task}.svg")),
+        &format!("{task}: learner return (mean ± std, {seeds} seeds)"),
+        &series(|r| &r.curve, &ALGOS),
+    )
+    .unwrap();
+    plot::chart(
+        &out.join(format!("teacher-kl-{task}.svg")),
+        &format!("{task}: KL(teacher ‖ student) during training (mean ± std, {seeds} seeds)"),
+        ("environment steps", "mean KL(μ ‖ π) on the batch"),
+        &series(|r| &r.kl, &ALGOS),
+    )
+    .unwrap();
+}
+
+fn main() {
+    let (seeds, out, tasks) = support::seeds_out_tasks(
+        5,
+        &[
+            "cartpole-hard",
+            "inverted-double-pendulum-hard",
+            "cartpole-easy:3",
+            "ablations:2",
+        ],
+    );
+    std::fs::create_dir_all(&out).unwrap();
+    let (mut runs, mut teachers, mut ablations) = (vec![], vec![], vec![]);
+    // `TASK:N` runs N seeds of TASK instead of SEEDS.
+    let tasks: Vec<(String, u64)> = tasks
+        .iter()
+        .map(|t| match t.split_once(':') {
+            Some((name, n)) => (name.to_owned(), n.parse().unwrap()),
+            None => (t.clone(), seeds),
+        })
+        .collect();
+    let mut ablation_seeds = 0;
+    for (task, seeds) in &tasks {
+        let seeds = *seeds;
+        if task == "ablations" {
+            ablation_seeds = seeds;
+            for (label, algo, file) in ABLATIONS {
+                // A row at the defaults is the comparison's own run (cached under the algorithm's name).
+                let key = if file.is_none() { algo.name() } else { label };
+                for seed in 0..seeds {
+                    let mut r = train(config(ABLATION_TASK, algo, seed, file), key, None);
+                    r.label = label.to_owned();
+                    ablations.push(r);
+                }
+            }
+            continue;
+        }
+        for seed in 0..seeds {
+            let (t, ckpt) = teacher(task, seed);
+            if !teachers
+                .iter()
+                .any(|x: &Run| x.task == t.task && x.seed == t.seed)
+            {
+                teachers.push(t);
+            }
+            for algo in ALGOS {
+                let mut cfg = config(task, algo, seed, None);
+                if algo.needs_teacher() {
+                    cfg.teacher = Some(ckpt.clone());
+                }
+                runs.push(train(cfg, algo.name(), None));
+            }
+        }
+    }
+    let mut md = String::new();
+    writeln!(
+        md,
+        "# Teacher-first baselines against co-training, and GPO's ablations\n"
+    )
+    .unwrap();
+    writeln!(
+        md,
+        "Learner return at the end of training (mean ± std over the seeds each section states; 100 sampled episodes per run). \
+         `÷ teacher`: learner return over the teacher's mean return on the full-observation task, the paper's \
+         normalisation. KL(μ ‖ π) is the mean over the last iteration's batch. Equal env steps for every \
+         student; teacher-first rows also spent the teacher's steps.\n\n\
+         Regenerate: `cargo run --release --example teacher` (runs cached in `{CACHE}/`).\n"
+    )
+    .unwrap();
+    for (task, _) in tasks.iter().filter(|(t, _)| t != "ablations") {
+        section(&mut md, &out, task, &runs, &teachers);
+    }
+    if !ablations.is_empty() {
+        writeln!(md, "## Ablations on `{ABLATION_TASK}`\n").unwrap();
+        writeln!(
+            md,
+            "{} seeds per row; each row is `gpo train --task {ABLATION_TASK} --algo A [--config docs/configs/ablations/F] --seed S`.\n",
+            ablation_seeds
+        )
+        .unwrap();
+        writeln!(
+            md,
+            "| configuration | algorithm | config | learner | guider | final KL(μ ‖ π) |"
+        )
+        .unwrap();
+        writeln!(md, "|---|---|---|---|---|---|").unwrap();
+        for (label, algo, file) in ABLATIONS {
+            let c = cell(&ablations, ABLATION_TASK, label);
+            writeln!(
+                md,
+                "| {label} | `{}` | {} | {} | {} | {} |",
+                algo.name(),
+                file.map_or("—".to_owned(), |f| format!("`{f}`")),
+                mean_std_cell(&values(&c, |r| Some(r.learner)), 1),
+                mean_std_cell(&values(&c, |r| r.guider), 1),
+                mean_std_cell(&values(&c, |r| r.kl.last().map(|p| p.1)), 3),
+            )
+            .unwrap();
+        }
+    }
+    std::fs::write(out.join("teacher.md"), &md).unwrap();
+    print!("{md}");
+}
