@@ -453,11 +453,6 @@ impl Agent {
             .collect()
     }
 
-    /// [`Agent::value`] without advancing `mem` (bootstrap values).
-    pub fn peek_value(&self, o: &DMatrix<f64>, s: &DMatrix<f64>, mem: &Memory) -> Vec<f64> {
-        self.value(o, s, &mut mem.clone())
-    }
-
     /// Updates the normalisers with one iteration's raw data (after the update).
     pub fn update_normalizers(&mut self, o: &DMatrix<f64>, s: &DMatrix<f64>) {
         let li = self.learner_input(o);
