@@ -1,8 +1,9 @@
 //! Checkpoints are deterministic and resume bit-exactly; a process killed while saving leaves a whole checkpoint.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use gpo_train::algo::Algo;
 use gpo_train::checkpoint::Checkpoint;
@@ -124,34 +125,28 @@ fn recurrent_runs_resume_bit_exactly_with_their_hidden_states() {
     }
 }
 
+/// Loads `path` if it exists; a file that exists but does not load is a torn write.
+fn checkpoint_iteration(path: &Path, what: &str) -> Option<u64> {
+    if !path.exists() {
+        return None;
+    }
+    let c = Checkpoint::load(path).unwrap_or_else(|e| panic!("torn checkpoint {what}: {e}"));
+    Some(c.state.iteration)
+}
+
 #[test]
 fn a_killed_writer_leaves_the_old_or_the_new_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
+    let path = out.join("checkpoint.json");
     let mut last_iteration = 0;
     for round in 0..12u64 {
-        let mut args = vec![
-            "train",
-            "--task",
-            "tigerdoor",
-            "--algo",
-            "gpo-clip",
-            "--steps",
-            "100000000",
-        ];
+        let mut args = vec!["train", "--steps", "100000000"];
         args.extend(["--checkpoint-every", "1", "--quiet"]);
-        if round > 0 && out.join("checkpoint.json").exists() {
-            args = vec![
-                "train",
-                "--steps",
-                "100000000",
-                "--checkpoint-every",
-                "1",
-                "--quiet",
-            ];
-            args.push("--resume");
+        if round == 0 {
+            args.extend(["--task", "tigerdoor", "--algo", "gpo-clip", "--out"]);
         } else {
-            args.push("--out");
+            args.push("--resume");
         }
         args.push(out.to_str().unwrap());
         let mut child = Command::new(env!("CARGO_BIN_EXE_gpo"))
@@ -160,22 +155,35 @@ fn a_killed_writer_leaves_the_old_or_the_new_checkpoint() {
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        // Kill at varying points; checkpoints are written every iteration (a few ms).
-        std::thread::sleep(Duration::from_millis(150 + 37 * round));
+        // Wait for this process's first checkpoint, however loaded the machine is, so
+        // every round resumes from a real one; then kill at a varying point among the
+        // writes that follow (one every iteration, a few ms each).
+        let started = Instant::now();
+        loop {
+            if let Some(status) = child.try_wait().unwrap() {
+                panic!("round {round}: gpo train exited early with {status}");
+            }
+            let seen = checkpoint_iteration(&path, &format!("while round {round} runs"));
+            if seen.is_some_and(|i| i > last_iteration) {
+                break;
+            }
+            assert!(
+                started.elapsed() < Duration::from_secs(300),
+                "round {round}: no new checkpoint within 300 s"
+            );
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        std::thread::sleep(Duration::from_millis(13 * round));
         child.kill().unwrap();
         child.wait().unwrap();
-        let path = out.join("checkpoint.json");
-        if path.exists() {
-            let c = Checkpoint::load(&path)
-                .unwrap_or_else(|e| panic!("torn checkpoint after kill {}: {e}", round + 1));
-            assert!(
-                c.state.iteration >= last_iteration,
-                "checkpoints only move forward"
-            );
-            last_iteration = c.state.iteration;
-        }
+        let iteration = checkpoint_iteration(&path, &format!("after kill {}", round + 1))
+            .expect("the checkpoint seen before the kill is still there");
+        assert!(
+            iteration > last_iteration,
+            "round {round}: each resumed run moves the checkpoint forward ({last_iteration} -> {iteration})"
+        );
+        last_iteration = iteration;
     }
-    assert!(last_iteration > 0, "at least one checkpoint was written");
 }
 
 #[test]
