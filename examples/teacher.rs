@@ -2,8 +2,9 @@
 //!
 //! `cargo run --release --example teacher [-- SEEDS [OUT_DIR [TASK[:N]…]]]`
 //! (defaults: 5 seeds, `docs/results`, `cartpole-hard
-//! inverted-double-pendulum-hard cartpole-easy:3 ablations:2`; `:N` gives a
-//! task its own seed count, and the word `ablations` runs the ablation
+//! inverted-double-pendulum-hard cartpole-easy inverted-double-pendulum-easy
+//! ablations`; `:N` gives a task its own seed count, `:A..B` the seeds A to
+//! B − 1, and the word `ablations` runs the ablation
 //! configurations of `docs/configs/ablations/` on `cartpole-easy`).
 //!
 //! For each task's system and seed, a privileged teacher is trained first:
@@ -331,29 +332,37 @@ fn main() {
         &[
             "cartpole-hard",
             "inverted-double-pendulum-hard",
-            "cartpole-easy:3",
-            "ablations:2",
+            "cartpole-easy",
+            "inverted-double-pendulum-easy",
+            "ablations",
         ],
     );
     std::fs::create_dir_all(&out).unwrap();
     let (mut runs, mut teachers, mut ablations) = (vec![], vec![], vec![]);
-    // `TASK:N` runs N seeds of TASK instead of SEEDS.
-    let tasks: Vec<(String, u64)> = tasks
+    // `TASK:N` runs seeds 0..N of TASK instead of 0..SEEDS, `TASK:A..B` seeds A..B
+    // (to split one task between two processes).
+    let tasks: Vec<(String, std::ops::Range<u64>)> = tasks
         .iter()
         .map(|t| match t.split_once(':') {
-            Some((name, n)) => (name.to_owned(), n.parse().unwrap()),
-            None => (t.clone(), seeds),
+            Some((name, r)) => {
+                let range = match r.split_once("..") {
+                    Some((a, b)) => a.parse().unwrap()..b.parse().unwrap(),
+                    None => 0..r.parse().unwrap(),
+                };
+                (name.to_owned(), range)
+            }
+            None => (t.clone(), 0..seeds),
         })
         .collect();
     let mut ablation_seeds = 0;
     for (task, seeds) in &tasks {
-        let seeds = *seeds;
+        let seeds = seeds.clone();
         if task == "ablations" {
-            ablation_seeds = seeds;
+            ablation_seeds = seeds.end - seeds.start;
             for (label, algo, file) in ABLATIONS {
                 // A row at the defaults is the comparison's own run (cached under the algorithm's name).
                 let key = if file.is_none() { algo.name() } else { label };
-                for seed in 0..seeds {
+                for seed in seeds.clone() {
                     let mut r = train(config(ABLATION_TASK, algo, seed, file), key, None);
                     r.label = label.to_owned();
                     ablations.push(r);
@@ -361,7 +370,7 @@ fn main() {
             }
             continue;
         }
-        for seed in 0..seeds {
+        for seed in seeds {
             let (t, ckpt) = teacher(task, seed);
             if !teachers
                 .iter()
