@@ -109,6 +109,16 @@ impl std::fmt::Debug for Trainer {
     }
 }
 
+/// Where [`Trainer::build`] takes a teacher-first algorithm's teacher from.
+// Made once per run and moved straight into the agent: boxing saves nothing.
+#[allow(clippy::large_enum_variant)]
+enum TeacherSource {
+    /// Loaded from the checkpoint named by `cfg.teacher`, if any.
+    Config,
+    /// Given in memory; `cfg.teacher` is not read.
+    Given(Option<Teacher>),
+}
+
 fn make_env(cfg: &TrainConfig) -> Result<Box<dyn VecEnv>> {
     env::make(&cfg.task, cfg.num_envs, cfg.seed, cfg.noise).ok_or_else(|| TrainError::UnknownTask {
         name: cfg.task.clone(),
@@ -119,15 +129,15 @@ fn make_env(cfg: &TrainConfig) -> Result<Box<dyn VecEnv>> {
 impl Trainer {
     /// A fresh run; a teacher-first algorithm's teacher is loaded from `cfg.teacher`.
     pub fn new(cfg: TrainConfig) -> Result<Self> {
-        Self::build(cfg, None)
+        Self::build(cfg, TeacherSource::Config)
     }
 
     /// A fresh run with a teacher given in memory (`cfg.teacher` is not read).
     pub fn with_teacher(cfg: TrainConfig, teacher: Option<Teacher>) -> Result<Self> {
-        Self::build(cfg, Some(teacher))
+        Self::build(cfg, TeacherSource::Given(teacher))
     }
 
-    fn build(cfg: TrainConfig, given: Option<Option<Teacher>>) -> Result<Self> {
+    fn build(cfg: TrainConfig, source: TeacherSource) -> Result<Self> {
         cfg.validate().map_err(|message| TrainError::Config {
             path: "configuration".into(),
             message,
@@ -137,10 +147,10 @@ impl Trainer {
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let mut agent = Agent::new(&spec, &cfg, &mut rng);
         // Only a teacher-first algorithm reads a teacher (elsewhere the guider's role is the guider's).
-        agent.teacher = match (given, cfg.teacher.as_ref()) {
-            (Some(t), _) => t.filter(|_| cfg.algo.needs_teacher()),
-            (None, Some(path)) => Some(Teacher::load(path, &spec, agent.dist)?),
-            (None, None) => None,
+        agent.teacher = match (source, cfg.teacher.as_ref()) {
+            (TeacherSource::Given(t), _) => t.filter(|_| cfg.algo.needs_teacher()),
+            (TeacherSource::Config, Some(path)) => Some(Teacher::load(path, &spec, agent.dist)?),
+            (TeacherSource::Config, None) => None,
         };
         if cfg.algo.needs_teacher() && agent.teacher.is_none() {
             return Err(TrainError::Config {
@@ -291,28 +301,16 @@ impl Trainer {
         if eval_now {
             let seed = self.cfg.seed.wrapping_add(self.iteration);
             let e = self.cfg.eval_episodes;
-            self.learner_return = evaluate(
-                &self.agent,
-                self.cfg.task_ref(),
-                Role::Learner,
-                e,
-                seed,
-                false,
-            )
-            .map(|r| r.mean);
+            let eval = |role| {
+                evaluate(&self.agent, self.cfg.task_ref(), role, e, seed, false).map(|r| r.mean)
+            };
+            let learner = eval(Role::Learner);
             // A frozen teacher's return does not change: evaluated once.
             let frozen = self.agent.teacher.is_some() && self.guider_return.is_some();
             if !frozen {
-                self.guider_return = evaluate(
-                    &self.agent,
-                    self.cfg.task_ref(),
-                    Role::Guider,
-                    e,
-                    seed,
-                    false,
-                )
-                .map(|r| r.mean);
+                self.guider_return = eval(Role::Guider);
             }
+            self.learner_return = learner;
         } else {
             match behaviour {
                 Role::Learner if behaviour_mean.is_some() => self.learner_return = behaviour_mean,
