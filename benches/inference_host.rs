@@ -1,14 +1,17 @@
 //! Host inference at batch 1, in one run: generated code vs the interpreter vs nalgebra `SMatrix` vs tract, for 2×64 and 2×256 tanh/ReLU MLPs and a GRU-128 step.
 //!
-//! `cargo bench --bench inference_host` (first run about 6 minutes: it
-//! builds tract in release). It writes the five models (17 inputs, 6
+//! `cargo bench --bench inference_host` (first run 10–25 minutes on 2
+//! cores: it builds tract in release, twice). It writes the five models (17 inputs, 6
 //! actions, tanh head over [−1, 1], seeded weights) as `model.json`, generates
 //! their controller crates and their ONNX files under
 //! `target/bench-inference/`, then builds and runs a release runner there
 //! (`benches/inference_host/runner.rs`) that times every engine on the same
 //! weights, interleaved in the same process, and prints the table (also
-//! written to `target/bench-inference/results.md`). A separate runner,
-//! because the generated crates do not exist until this step writes them.
+//! written to `target/bench-inference/results.md`). It does that twice: a
+//! build for the x86-64 baseline (SSE2), then one with `-C
+//! target-cpu=native` (`results-native.md`); each checks the generated
+//! code's bits against the interpreter first. A separate runner, because
+//! the generated crates do not exist until this step writes them.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::path::{Path, PathBuf};
@@ -150,11 +153,28 @@ fn main() {
     .unwrap();
     // The workspace's lock file, so tract's pins (kstring for this rustc) hold.
     std::fs::copy(root.join("Cargo.lock"), runner.join("Cargo.lock")).unwrap();
-    let target: PathBuf = out.join("target");
-    run(Command::new(env!("CARGO"))
-        .args(["run", "--release", "--quiet", "--manifest-path"])
-        .arg(runner.join("Cargo.toml"))
-        .env("CARGO_TARGET_DIR", &target)
-        .arg("--")
-        .arg(&out));
+    // Two builds of the same runner: the x86-64 baseline (SSE2, the binary
+    // that runs anywhere) and one for this CPU. Rust never contracts `a·b + c`
+    // into an FMA, so wider vectors keep the bits (the runner checks them).
+    let builds = [
+        ("x86-64 baseline (SSE2)", "", "target", "results.md"),
+        (
+            "-C target-cpu=native",
+            "-C target-cpu=native",
+            "target-native",
+            "results-native.md",
+        ),
+    ];
+    for (label, rustflags, target_dir, file) in builds {
+        println!("\n## {label}\n");
+        let target: PathBuf = out.join(target_dir);
+        run(Command::new(env!("CARGO"))
+            .args(["run", "--release", "--quiet", "--manifest-path"])
+            .arg(runner.join("Cargo.toml"))
+            .env("CARGO_TARGET_DIR", &target)
+            .env("RUSTFLAGS", rustflags)
+            .arg("--")
+            .arg(&out)
+            .arg(file));
+    }
 }

@@ -5,7 +5,10 @@
 //! is timed in rounds of calls (about 2 ms a round), rounds interleaved
 //! across engines, and the median round is reported, so a burst of load on
 //! this shared machine moves every engine alike. Ratios are against tract
-//! in the same run.
+//! in the same run. Before timing, the generated code's actions are checked
+//! bit for bit against the interpreter's on every input, in whatever build
+//! (target features) this runner was made with. Arguments: the output
+//! directory, then the results file name (default `results.md`).
 
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
@@ -268,6 +271,12 @@ fn main() {
         }),
     ];
     for (name, mut engines) in cases {
+        // Same bits as the interpreter on this build (whatever its target
+        // features): both engines start fresh and see the same inputs.
+        for (k, x) in inputs.iter().enumerate() {
+            let (g, i) = ((engines[0].1)(x), (engines[1].1)(x));
+            assert_eq!(g.to_bits(), i.to_bits(), "{name}, input {k}: generated {g} vs interpreter {i}");
+        }
         let macs = gpo_export::report::ExportReport::new(&load(name))
             .expect("report")
             .macs;
@@ -285,6 +294,7 @@ fn main() {
         print!("{line}");
         table += &line;
     }
-    std::fs::write(out.join("results.md"), &table).expect("results.md");
+    let file = std::env::args().nth(2).unwrap_or_else(|| "results.md".to_owned());
+    std::fs::write(out.join(file), &table).expect("results file");
     println!("\n{table}");
 }
