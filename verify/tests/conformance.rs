@@ -1,8 +1,8 @@
 //! The foxglove MCAP conformance corpus (416 variants) through our reader, streamed and time-ordered.
 //!
-//! The corpus lives outside the repository, in `shared/data/mcap-conformance`
-//! beside the checkout (override with `GPO_MCAP_CONFORMANCE=DIR`); its README
-//! defines both expectations. Records become the corpus's JSON form: fields
+//! The corpus is vendored in `fixtures/mcap-conformance` (override with
+//! `GPO_MCAP_CONFORMANCE=DIR`); its README gives the provenance and defines
+//! both expectations. Records become the corpus's JSON form: fields
 //! sorted by name, integers as decimal strings, bytes as arrays of strings.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -18,7 +18,7 @@ use serde_json::{json, Value};
 
 fn corpus() -> PathBuf {
     let dir = std::env::var_os("GPO_MCAP_CONFORMANCE").map_or_else(
-        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/mcap-conformance"),
+        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../fixtures/mcap-conformance"),
         PathBuf::from,
     );
     assert!(
