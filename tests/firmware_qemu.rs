@@ -1,4 +1,4 @@
-//! The golden controllers (two trained here, two imported from PyTorch-made ONNX files) on a Cortex-M4F (QEMU `mps2-an386`) compute the host's bits, and their ELF has no panic machinery.
+//! The golden controllers (two from seeded random-weight checkpoints with 0 env steps, `tests/support`'s fixture generator; two imported from PyTorch-made ONNX files) on a Cortex-M4F (QEMU `mps2-an386`) compute the host's bits, and their ELF has no panic machinery.
 //!
 //! Builds `fixtures/firmware` for `thumbv7em-none-eabihf`, runs it under QEMU
 //! with `-icount shift=0` (one instruction per virtual nanosecond), compares

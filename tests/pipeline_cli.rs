@@ -72,8 +72,9 @@ fn continuous_pipeline_runs_every_stage_and_reports() {
     ] {
         assert_eq!(status(&result, s), "passed", "{s}: {}", stage(&result, s));
     }
-    // Firmware: run where the target and QEMU are (CI installs both), else skipped saying how to get them.
-    if gpo_verify::firmware::target_installed() && gpo_verify::firmware::qemu().is_ok() {
+    // Firmware: run where the target and QEMU are (CI installs both and
+    // requires them), else skipped saying how to get them.
+    if support::firmware_available() {
         assert_eq!(
             status(&result, "firmware"),
             "passed",
@@ -84,6 +85,19 @@ fn continuous_pipeline_runs_every_stage_and_reports() {
         assert_eq!(f["mismatches"], 0);
         assert!(f["compared"].as_u64().unwrap() >= 32, "{f}");
         assert!(f["instructions_per_mac"].as_f64().unwrap() > 1.0, "{f}");
+        // The export report's M4F cost model was fitted on the four golden
+        // fixtures; this controller (other widths, trained) was not among
+        // them, and the estimate holds to the same 15 % (the pipeline's
+        // firmware enables `arm-asm`: estimate index 1).
+        let model = gpo_export::model::Model::load(&out.join("controller/model.json")).unwrap();
+        let estimate = gpo_export::report::ExportReport::new(&model)
+            .unwrap()
+            .m4f_total[1] as f64;
+        let measured = f["instructions"].as_f64().unwrap();
+        assert!(
+            (estimate / measured - 1.0).abs() <= 0.15,
+            "export report estimates {estimate:.0} instructions per act, QEMU counted {measured:.0}"
+        );
         assert!(
             std::fs::read_to_string(out.join("firmware/qemu-output.txt"))
                 .unwrap()
@@ -243,7 +257,7 @@ fn discrete_memory_pipeline_runs_firmware_and_explains_the_skipped_certificate()
         certify["detail"].as_str().unwrap().contains("discrete"),
         "{certify}"
     );
-    if gpo_verify::firmware::target_installed() && gpo_verify::firmware::qemu().is_ok() {
+    if support::firmware_available() {
         // A GRU controller with resets at episode starts, discrete actions, on the M4F.
         assert_eq!(
             status(&result, "firmware"),

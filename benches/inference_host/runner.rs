@@ -283,13 +283,13 @@ fn main() {
         let ns = time(&mut engines, &inputs);
         let us = |v: f64| format!("{:.2} µs", v / 1e3);
         let line = format!(
-            "| {name} | {macs} | {} | {} | {} | {} | {:.3} ({:.1}× faster) |\n",
+            "| {name} | {macs} | {} | {} | {} | {} | {:.3} ({}) |\n",
             us(ns[0]),
             us(ns[1]),
             us(ns[2]),
             us(ns[3]),
             ns[0] / ns[3],
-            ns[3] / ns[0]
+            speed_word(ns[0], ns[3])
         );
         print!("{line}");
         table += &line;
@@ -297,4 +297,14 @@ fn main() {
     let file = std::env::args().nth(2).unwrap_or_else(|| "results.md".to_owned());
     std::fs::write(out.join(file), &table).expect("results file");
     println!("\n{table}");
+}
+
+/// "2.2× faster" or "1.05× slower": the generated code's time `ours` against
+/// tract's `theirs`, in the direction that is true.
+fn speed_word(ours: f64, theirs: f64) -> String {
+    if ours <= theirs {
+        format!("{:.1}× faster", theirs / ours)
+    } else {
+        format!("{:.2}× slower", ours / theirs)
+    }
 }

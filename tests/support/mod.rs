@@ -250,6 +250,26 @@ pub fn python(script: &Path, args: &[&Path], packages: &str) -> Option<Vec<u8>> 
     None
 }
 
+/// Whether the thumbv7em target and QEMU are here for a firmware stage. Where
+/// they are not, tests skip their firmware assertions saying so — unless
+/// `GPO_REQUIRE_FIRMWARE` is set, as CI sets it, which makes that a failure.
+pub fn firmware_available() -> bool {
+    let missing = if !gpo_verify::firmware::target_installed() {
+        "rustup target add thumbv7em-none-eabihf".to_owned()
+    } else {
+        match gpo_verify::firmware::qemu() {
+            Ok(_) => return true,
+            Err(e) => e.to_string(),
+        }
+    };
+    assert!(
+        std::env::var_os("GPO_REQUIRE_FIRMWARE").is_none(),
+        "GPO_REQUIRE_FIRMWARE is set but the firmware tools are missing: {missing}"
+    );
+    eprintln!("firmware assertions skipped: {missing}");
+    false
+}
+
 /// `gpo train` of a small GPO-clip cartpole-hard policy (4096 steps, seed 3,
 /// a few seconds) into `out`; returns its checkpoint path.
 pub fn train_small_policy(out: &Path) -> PathBuf {
