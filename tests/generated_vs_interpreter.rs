@@ -78,6 +78,9 @@ proptest! {
             let logits = interp.head_input(obs).unwrap().to_vec();
             let interpreted = gpo_export::interp::apply_head(&m.head, &logits);
             prop_assert_eq!(Action::Discrete(generated), interpreted);
+            // The read-only state a firmware engineer inspects is the interpreter's, bit for bit.
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+            prop_assert_eq!(bits(ctrl.state()), bits(&interp.state()[0]));
 
             let obs64: Vec<f64> = obs.iter().map(|&v| f64::from(v)).collect();
             let want = reference::model_head_input(m, &obs64, &mut state);
@@ -148,6 +151,18 @@ fn generated_constants_match_the_export_report() {
             "{name}"
         );
     }
+    // The actuator limits are public at the crate root, as model.json has them.
+    let Some((low, high)) = model("mlp").head.limits() else {
+        panic!("the mlp fixture has a continuous head")
+    };
+    assert_eq!(
+        (
+            fixture_mlp::ACTION_LOW.to_vec(),
+            fixture_mlp::ACTION_HIGH.to_vec()
+        ),
+        (low.to_vec(), high.to_vec())
+    );
+    assert_eq!(fixture_mlp::ACTION_LOW.len(), fixture_mlp::ACTION_DIM);
     // Hand count for the MLP: 8·64 + 64·64 + 64·2 MACs.
     assert_eq!(fixture_mlp::MACS, 8 * 64 + 64 * 64 + 64 * 2);
 }

@@ -73,6 +73,8 @@ pub(super) fn generate(
     let mut fields = Vec::<TokenStream>::new();
     let mut inits = Vec::<TokenStream>::new();
     let mut resets = Vec::<TokenStream>::new();
+    // Each GRU's state field, its length literal and its length.
+    let mut states = Vec::<(proc_macro2::Ident, Literal, usize)>::new();
     let (mut uses_dense, mut uses_dense_act, mut uses_norm, mut uses_gru, mut uses_act) =
         (false, false, false, false, false);
     let mut cur = Value::Obs;
@@ -82,7 +84,7 @@ pub(super) fn generate(
             continue;
         }
         let out = usize_lit(shape.layer_outputs[i]);
-        let w = format_ident!("L{}", i);
+        let w = format_ident!("{}", super::layer_const(model, i).unwrap_or_default());
         match layer {
             Layer::Dense { .. } => {
                 let x = format_ident!("x{}", i);
@@ -123,12 +125,14 @@ pub(super) fn generate(
             }
             Layer::Gru { .. } => {
                 uses_gru = true;
-                let h = format_ident!("h{}", i);
+                let k = states.len();
+                let h = format_ident!("gru_{}", k);
                 let input = cur.by_ref();
                 let doc = format!(
-                    " Hidden state of layer {i} (GRU, {} units); stays in [−1, 1].",
+                    " Hidden state of `weights::GRU_{k}` (model layer {i}, {} units); stays in [−1, 1].",
                     shape.layer_outputs[i]
                 );
+                states.push((h.clone(), out.clone(), shape.layer_outputs[i]));
                 fields.push(quote!(#[doc = #doc] #h: [f32; #out]));
                 inits.push(quote!(#h: [0.0; #out]));
                 resets.push(quote!(self.#h = [0.0; #out];));
@@ -265,6 +269,38 @@ pub(super) fn generate(
     } else {
         " Zeroes the recurrent state; call at every episode start."
     };
+    // Read-only views of the recurrent state, for debugging on the board:
+    // `state()` for a single GRU, `state_k()` for each of several.
+    let accessors: Vec<TokenStream> = states
+        .iter()
+        .enumerate()
+        .map(|(k, (h, n, units))| {
+            let f = if states.len() == 1 {
+                format_ident!("state")
+            } else {
+                format_ident!("state_{}", k)
+            };
+            let doc = format!(
+                " The hidden state of `weights::GRU_{k}` ({units} units, each in [−1, 1]) as the last `act` left it; zero after `new` and `reset`."
+            );
+            quote! {
+                #[doc = #doc]
+                pub const fn #f(&self) -> &[f32; #n] {
+                    &self.#h
+                }
+            }
+        })
+        .collect();
+    let limits = if model.head.limits().is_some() {
+        quote! {
+            /// Lower actuator limits, `[ACTION_DIM]`: every action component is at least this.
+            pub use weights::ACTION_LOW;
+            /// Upper actuator limits, `[ACTION_DIM]`: every action component is at most this.
+            pub use weights::ACTION_HIGH;
+        }
+    } else {
+        quote!()
+    };
     let controller = if fields.is_empty() {
         quote! {
             /// The frozen learner. `Controller::new()` is `const`, so it can live in a `static`.
@@ -292,6 +328,8 @@ pub(super) fn generate(
                 pub const fn new() -> Self {
                     Self { #(#inits,)* }
                 }
+
+                #(#accessors)*
             }
 
             impl Default for Controller {
@@ -322,6 +360,7 @@ pub(super) fn generate(
         pub const RAM_BYTES: usize = #ram;
         /// Multiply-accumulates per inference.
         pub const MACS: usize = #macs;
+        #limits
 
         #controller
 
@@ -345,7 +384,81 @@ pub(super) fn generate(
         field: "lib.rs".into(),
         message: e.to_string(),
     })?;
-    Ok(space_items(&prettyplease::unparse(&parsed)))
+    Ok(wrap_calls(&space_items(&prettyplease::unparse(&parsed))))
+}
+
+/// rustfmt puts a call's arguments one a line when they take more than 60
+/// characters (`fn_call_width`) or the line more than 100; prettyplease does
+/// not. Do the same to every call statement (`f(a, b);`, or `f(a, b)` as the
+/// tail), so the generated crate stays rustfmt-clean.
+fn wrap_calls(code: &str) -> String {
+    let mut out = String::with_capacity(code.len() + 256);
+    for line in code.lines() {
+        match split_call(line) {
+            Some((indent, callee, args, tail))
+                if args.iter().map(|a| a.len() + 2).sum::<usize>() - 2 > 60
+                    || line.chars().count() > 100 =>
+            {
+                out.push_str(&format!("{indent}{callee}(\n"));
+                for a in &args {
+                    out.push_str(&format!("{indent}    {a},\n"));
+                }
+                out.push_str(&format!("{indent}){tail}\n"));
+            }
+            _ => {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+    }
+    out
+}
+
+/// `indent callee(arg, arg…)tail` for a line that is one call of a path
+/// (`tail` is `;` or empty), with the arguments split at top-level commas.
+fn split_call(line: &str) -> Option<(&str, &str, Vec<&str>, &str)> {
+    let trimmed = line.trim_start();
+    let indent = &line[..line.len() - trimmed.len()];
+    let (body, tail) = match trimmed.strip_suffix(';') {
+        Some(b) => (b, ";"),
+        None => (trimmed, ""),
+    };
+    let open = body.find('(')?;
+    let callee = &body[..open];
+    if callee.is_empty()
+        || !callee
+            .chars()
+            .all(|c| c.is_alphanumeric() || c == '_' || c == ':')
+    {
+        return None;
+    }
+    let inner = body[open + 1..].strip_suffix(')')?;
+    let (mut depth, mut start, mut args) = (0i32, 0usize, Vec::new());
+    for (i, c) in inner.char_indices() {
+        match c {
+            '(' | '[' | '{' => depth += 1,
+            ')' | ']' | '}' => {
+                depth -= 1;
+                // The call's own parenthesis closed before the end: not one call.
+                if depth < 0 {
+                    return None;
+                }
+            }
+            ',' if depth == 0 => {
+                args.push(inner[start..i].trim());
+                start = i + 1;
+            }
+            _ => {}
+        }
+    }
+    if depth != 0 {
+        return None;
+    }
+    let last = inner[start..].trim();
+    if !last.is_empty() {
+        args.push(last);
+    }
+    (!args.is_empty()).then_some((indent, callee, args, tail))
 }
 
 /// prettyplease separates nothing with blank lines; put one before every
@@ -378,4 +491,29 @@ fn space_items(code: &str) -> String {
         prev = line;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wrap_calls;
+
+    #[test]
+    fn calls_break_where_rustfmt_breaks_them() {
+        // 60 characters of arguments stay on one line, 61 go one a line.
+        let keep = "    f(&weights::DENSE_0, &x0, &mut x1, Activation::LeakyRelu(0.f3));\n";
+        assert_eq!(wrap_calls(keep), keep);
+        let long = "    f(&weights::DENSE_0, &x0, &mut x1, Activation::LeakyRelu(0.1f3));\n";
+        assert_eq!(
+            wrap_calls(long),
+            "    f(\n        &weights::DENSE_0,\n        &x0,\n        &mut x1,\n        Activation::LeakyRelu(0.1f3),\n    );\n"
+        );
+        // Not calls: items, attributes, comments and struct literals stay as they are.
+        for line in [
+            "#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize)]\n",
+            "/// a (b, c, ddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddd)\n",
+            "    fn act(&mut self, obs: &[f32; OBS_DIM], another_long_argument_name: &[f32; 4]) {\n",
+        ] {
+            assert_eq!(wrap_calls(line), line);
+        }
+    }
 }

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{ExportError, Result};
 use crate::model::Model;
+use crate::network::Layer;
 use crate::report::ExportReport;
 
 /// How the generated crate finds `gpo-runtime`.
@@ -41,6 +42,25 @@ pub struct GeneratedCrate {
     pub report: ExportReport,
     /// sha256 of `model.json` as written into the crate.
     pub model_sha256: String,
+}
+
+/// The name of layer `i`'s parameters in `weights.rs`: its kind and its
+/// index among the layers of that kind (`DENSE_0`, `DENSE_1`, `NORMALIZE_0`,
+/// `GRU_0`), so names do not skip the activations that carry no parameters.
+/// `None` for a layer without parameters.
+pub(crate) fn layer_const(model: &Model, i: usize) -> Option<String> {
+    let kind = |l: &Layer| match l {
+        Layer::Dense { .. } => Some("DENSE"),
+        Layer::Normalize { .. } => Some("NORMALIZE"),
+        Layer::Gru { .. } => Some("GRU"),
+        _ => None,
+    };
+    let k = kind(model.layers.get(i)?)?;
+    let n = model.layers[..i]
+        .iter()
+        .filter(|l| kind(l) == Some(k))
+        .count();
+    Some(format!("{k}_{n}"))
 }
 
 /// The header line of every generated file.

@@ -84,17 +84,18 @@ pub(super) fn generate(model: &Model, shape: &Shape, crate_name: &str) -> String
     let mut body = String::new();
     for (i, layer) in model.layers.iter().enumerate() {
         let (din, dout) = (shape.layer_inputs[i], shape.layer_outputs[i]);
+        let name = super::layer_const(model, i).unwrap_or_default();
         match layer {
             Layer::Dense { weight, bias } => {
                 uses.push("use gpo_runtime::dense::Dense;");
                 let n = din * dout;
                 let _ = writeln!(
                     body,
-                    "\n/// Layer {i}: dense {din} → {dout}; `w` holds W `[{dout}][{din}]` tiled (see `gpo_runtime::dense`)."
+                    "\n/// Model layer {i}: dense {din} → {dout}; `w` holds W `[{dout}][{din}]` tiled (see `gpo_runtime::dense`)."
                 );
                 let _ = writeln!(
                     body,
-                    "pub static L{i}: Dense<{din}, {dout}, {n}> = Dense {{"
+                    "pub static {name}: Dense<{din}, {dout}, {n}> = Dense {{"
                 );
                 dense_literal(&mut body, weight, bias, 0);
                 body.push_str("};\n");
@@ -107,9 +108,9 @@ pub(super) fn generate(model: &Model, shape: &Shape, crate_name: &str) -> String
                 uses.push("use gpo_runtime::normalize::Normalize;");
                 let _ = writeln!(
                     body,
-                    "\n/// Layer {i}: normalise {din} features, `clip((x − mean)·inv_std, ±clip)`."
+                    "\n/// Model layer {i}: normalise {din} features, `clip((x − mean)·inv_std, ±clip)`."
                 );
-                let _ = writeln!(body, "pub static L{i}: Normalize<{din}> = Normalize {{");
+                let _ = writeln!(body, "pub static {name}: Normalize<{din}> = Normalize {{");
                 field_vec(&mut body, "mean", mean, 4);
                 field_vec(&mut body, "inv_std", inv_std, 4);
                 let c = clip.map_or_else(|| "f32::INFINITY".to_owned(), lit);
@@ -128,11 +129,11 @@ pub(super) fn generate(model: &Model, shape: &Shape, crate_name: &str) -> String
                 let g = 3 * h;
                 let _ = writeln!(
                     body,
-                    "\n/// Layer {i}: GRU {din} → {h}; gates r, z, n stacked: `wi` is W_i `[{g}][{din}]`, `wh` is W_h `[{g}][{h}]`, both tiled."
+                    "\n/// Model layer {i}: GRU {din} → {h}; gates r, z, n stacked: `wi` is W_i `[{g}][{din}]`, `wh` is W_h `[{g}][{h}]`, both tiled."
                 );
                 let _ = writeln!(
                     body,
-                    "pub static L{i}: Gru<{din}, {h}, {g}, {}, {}> = Gru {{",
+                    "pub static {name}: Gru<{din}, {h}, {g}, {}, {}> = Gru {{",
                     g * din,
                     g * h
                 );
@@ -161,6 +162,13 @@ pub(super) fn generate(model: &Model, shape: &Shape, crate_name: &str) -> String
     uses.dedup();
     let mut out = String::new();
     let _ = writeln!(out, "//! Parameters of `{crate_name}`, as frozen in `model.json` (f32; each literal reads back bit-exactly).");
+    out.push_str(
+        "//!\n//! Each layer with parameters is a `static` named by its kind and its index among\n",
+    );
+    out.push_str(
+        "//! the layers of that kind (`DENSE_0`, `DENSE_1`, `GRU_0`, …); its doc gives its\n",
+    );
+    out.push_str("//! index in `model.json`'s `layers`, where activations count too.\n");
     out.push_str("// Random weights can look like π or carry more digits than f32 keeps in\n");
     out.push_str("// clippy's view; they are exact as written.\n");
     out.push_str("#![allow(clippy::approx_constant, clippy::excessive_precision)]\n\n");
