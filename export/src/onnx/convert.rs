@@ -8,9 +8,8 @@
 use std::collections::{HashMap, HashSet};
 
 use super::graph::{attr, attr_f, attr_i, attr_s, broadcast, node_label, Ctx};
-use super::import::ImportReport;
 use super::proto::{attribute_type, GraphProto, NodeProto};
-use super::{Const, ImportError, SUPPORTED_OPS};
+use super::{Const, ImportError, ImportReport, SUPPORTED_OPS};
 use crate::model::ActionHead;
 use crate::network::Layer;
 

@@ -28,7 +28,7 @@ use super::convert::Walk;
 use super::fold::fold_constants;
 use super::graph::{broadcast, node_label, vector_width, Ctx};
 use super::proto::ModelProto;
-use super::{meta, read_proto, ImportError};
+use super::{meta, read_proto, ImportError, ImportReport};
 use crate::model::{ActionHead, Model, Provenance};
 
 /// The action head to put on an imported network (ONNX does not carry one).
@@ -78,23 +78,6 @@ impl Default for ImportOptions {
             output: None,
         }
     }
-}
-
-/// What the import found besides the model.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ImportReport {
-    /// The observation input's name.
-    pub input: String,
-    /// The output the chain ends at.
-    pub output: String,
-    /// GRU initial-state inputs, in layer order (the model keeps them as state).
-    pub state_inputs: Vec<String>,
-    /// Nodes converted, `op_type` each, in order.
-    pub converted: Vec<String>,
-    /// Nodes off the action path, ignored (`name (op)`).
-    pub ignored: Vec<String>,
-    /// Conversions that are not bit-exact, one sentence each.
-    pub notes: Vec<String>,
 }
 
 /// Reads `path` and imports it.

@@ -24,6 +24,23 @@ use prost::Message;
 use crate::error::ModelError;
 use proto::{data_type, ModelProto, TensorProto};
 
+/// What the import found besides the model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImportReport {
+    /// The observation input's name.
+    pub input: String,
+    /// The output the chain ends at.
+    pub output: String,
+    /// GRU initial-state inputs, in layer order (the model keeps them as state).
+    pub state_inputs: Vec<String>,
+    /// Nodes converted, `op_type` each, in order.
+    pub converted: Vec<String>,
+    /// Nodes off the action path, ignored (`name (op)`).
+    pub ignored: Vec<String>,
+    /// Conversions that are not bit-exact, one sentence each.
+    pub notes: Vec<String>,
+}
+
 /// The opset [`write`](mod@write) targets.
 pub const OPSET: i64 = 13;
 /// The IR version written with [`OPSET`].
