@@ -254,11 +254,12 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
         );
         if let Some(b) = &r.bab {
             say!(
-                "  branch and bound: {} branches, {} proved, {} open, depth {}",
+                "  branch and bound: {} branches, {} proved, {} open, depth {}, {} unconfirmed candidates",
                 b.branches,
                 b.certified,
                 b.open,
-                b.depth
+                b.depth,
+                b.unconfirmed
             );
         }
         match &r.status {
@@ -275,6 +276,11 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
                 r.seconds
             ),
             Status::Unknown { reason } => say!("  UNKNOWN: {reason}"),
+        }
+        if !r.property.required && !matches!(r.status, Status::Certified { .. }) {
+            say!(
+                "  (a finding: this property has required = false, so it does not fail the check)"
+            );
         }
         results.push(r);
     }

@@ -59,7 +59,7 @@
 //! // |0.5·x0 − 0.5·x1| ≤ 0.5 on the unit box, so the action stays within tanh(0.5) ≈ 0.4621.
 //! let p = Property {
 //!     name: "action 0".into(), action: 0, low: -0.47, high: 0.47,
-//!     obs_low: vec![-0.5, -0.5], obs_high: vec![0.5, 0.5],
+//!     obs_low: vec![-0.5, -0.5], obs_high: vec![0.5, 0.5], required: true,
 //! };
 //! let result = certify(&model, &p, &Options::default())?;
 //! assert!(matches!(result.status, Status::Certified { .. }));

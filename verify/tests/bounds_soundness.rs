@@ -163,7 +163,7 @@ proptest! {
         let (mn, mx) = acts.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
         prop_assume!(mx - mn > 1e-3);
         let p = Property { name: "inside".into(), action: 0, low: mn + 0.25 * (mx - mn), high: mx - 0.25 * (mx - mn),
-                           obs_low: r.lo.clone(), obs_high: r.hi.clone() };
+                           obs_low: r.lo.clone(), obs_high: r.hi.clone(), required: true };
         for attack in [true, false] {
             // Without the search, branch and bound can only fail to prove (budget kept small).
             let opts = Options { attack, max_branches: if attack { 200 } else { 24 }, time_limit_s: 5.0, ..Options::default() };
@@ -197,6 +197,7 @@ fn wide_limits_are_certified_by_some_method() {
         high: 2.0,
         obs_low: vec![-1.0; 3],
         obs_high: vec![1.0; 3],
+        required: true,
     };
     let res = certify(&m, &p, &Options::default()).unwrap();
     assert!(
@@ -276,6 +277,7 @@ fn gru_counterexample_carries_its_hidden_state() {
         high: 0.01,
         obs_low: vec![-1.0; 3],
         obs_high: vec![1.0; 3],
+        required: true,
     };
     let res = certify(&m, &p, &Options::default()).unwrap();
     let Status::Violated { counterexample } = res.status else {

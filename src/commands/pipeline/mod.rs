@@ -34,6 +34,7 @@ use gpo_export::report::ExportReport;
 use gpo_train::algo::Algo;
 use gpo_train::env;
 use gpo_verify::bounds::certificate::Certificate;
+use gpo_verify::bounds::derive::Derivation;
 use gpo_verify::bounds::{certify, spec, Status};
 use gpo_verify::log::read_log;
 use gpo_verify::replay::harness::CrateController;
@@ -516,30 +517,15 @@ fn certify_stage(
             ))
         }
     };
-    let mut spec_text = format!(
-        "# Derived by `gpo pipeline`: the actuator limits of {task}, over the range of every\n\
-         # observation in rollout.mcap widened by {:.0} % on each side.\n\
-         # Re-check: gpo verify bounds --model controller/model.json --spec spec.toml\n\
-         [options]\ntime_limit_s = 30.0\n",
-        args.margin * 100.0
-    );
-    for (i, (lo, hi)) in low.iter().zip(&high).enumerate() {
-        let (lo, hi) = (f64::from(*lo), f64::from(*hi));
-        let inset = args.saturation * (hi - lo);
-        spec_text += &format!(
-            "\n[[property]]\nname = \"action {i} within the actuator limits\"\naction = {i}\nlimits = [{lo:?}, {hi:?}]\nbox_from_log = \"rollout.mcap\"\nmargin = {:?}\n",
-            args.margin
-        );
-        if args.saturation > 0.0 {
-            spec_text += &format!(
-                "\n[[property]]\nname = \"action {i} at least {:.0} % of its range off the limits\"\naction = {i}\nlimits = [{:?}, {:?}]\nbox_from_log = \"rollout.mcap\"\nmargin = {:?}\n",
-                args.saturation * 100.0,
-                lo + inset,
-                hi - inset,
-                args.margin
-            );
-        }
-    }
+    let spec_text = gpo_verify::bounds::derive::actuator_spec(&Derivation {
+        task,
+        low: &low,
+        high: &high,
+        log: "rollout.mcap",
+        margin: args.margin,
+        saturation: args.saturation,
+        time_limit_s: 30.0,
+    })?;
     let spec_path = out.join("spec.toml");
     std::fs::write(&spec_path, &spec_text)
         .with_context(|| format!("writing {}", spec_path.display()))?;
@@ -550,20 +536,10 @@ fn certify_stage(
     let start = Instant::now();
     let mut results = vec![];
     let mut failed = vec![];
-    for (k, p) in spec.properties.iter().enumerate() {
+    for p in &spec.properties {
         let r = certify(model, p, &spec.options)?;
-        let b = &r.bounds;
-        let mut bound = b.ibp.action;
-        for m in [
-            b.crown.as_ref(),
-            b.lp.as_ref().and_then(|l| l.as_ref().ok()),
-        ]
-        .into_iter()
-        .flatten()
-        {
-            bound = [bound[0].max(m.action[0]), bound[1].min(m.action[1])];
-        }
-        let required = args.saturation == 0.0 || k % 2 == 0;
+        let bound = r.bounds.best();
+        let required = p.required;
         let status = match &r.status {
             Status::Certified { by } => format!("certified by {by}"),
             Status::Violated { counterexample } => format!(

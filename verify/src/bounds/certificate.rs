@@ -25,7 +25,8 @@ pub struct Certificate {
     /// Output properties and queries, in spec order (absent when none).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub queries: Vec<QueryResult>,
-    /// Every property certified (every query `unsat`).
+    /// Every required property certified (every query `unsat`); findings
+    /// (`required = false`) do not count.
     pub all_certified: bool,
     /// Wall time (s).
     pub seconds: f64,
@@ -43,6 +44,7 @@ impl Certificate {
     ) -> Self {
         let all = properties
             .iter()
+            .filter(|p| p.property.required)
             .all(|p| matches!(p.status, Status::Certified { .. }));
         Certificate {
             format: "gpo-certificate",

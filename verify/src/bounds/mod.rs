@@ -12,12 +12,15 @@
 //! ([`query`], [`vnnlib`]).
 
 pub mod attack;
+mod bab;
 pub mod certificate;
 pub mod crown;
+pub mod derive;
 pub mod gru;
 pub mod ibp;
 pub mod lp;
 pub mod net;
+pub mod outcome;
 pub mod query;
 pub mod relax;
 pub mod spec;
@@ -33,6 +36,7 @@ use attack::{Point, Probe};
 use ibp::Bounds;
 use lp::{Lp, LpError, LpStats};
 use net::{Net, Op, Segment};
+pub use outcome::{BabStats, Bounded, MethodBound, PropertyResult, Status};
 
 /// Which methods run, and the budgets. Interval bound propagation always
 /// runs: it is nearly free and the other methods intersect with it.
@@ -106,65 +110,9 @@ pub struct Property {
     pub obs_low: Vec<f64>,
     /// Observation box, raw units.
     pub obs_high: Vec<f64>,
-}
-
-/// Bounds on the pre-head value and on the action, from one method.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct MethodBound {
-    /// `[lo, hi]` of the head's input `k`.
-    pub pre_head: [f64; 2],
-    /// `[lo, hi]` of the action after the runtime's head.
-    pub action: [f32; 2],
-}
-
-/// Per-method bounds on one region.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Bounded {
-    /// Interval bound propagation.
-    pub ibp: MethodBound,
-    /// Linear bounds, if run.
-    pub crown: Option<MethodBound>,
-    /// LP, if run: a bound, or why there is none. In JSON
-    /// `{"status": "solved", "pre_head", "action"}` or `{"status": "failed", "reason"}`.
-    #[serde(serialize_with = "lp_json")]
-    pub lp: Option<Result<MethodBound, String>>,
-}
-
-fn lp_json<S: serde::Serializer>(
-    lp: &Option<Result<MethodBound, String>>,
-    s: S,
-) -> Result<S::Ok, S::Error> {
-    use serde::ser::SerializeMap;
-    match lp {
-        None => s.serialize_none(),
-        Some(Ok(m)) => {
-            let mut map = s.serialize_map(Some(3))?;
-            map.serialize_entry("status", "solved")?;
-            map.serialize_entry("pre_head", &m.pre_head)?;
-            map.serialize_entry("action", &m.action)?;
-            map.end()
-        }
-        Some(Err(reason)) => {
-            let mut map = s.serialize_map(Some(2))?;
-            map.serialize_entry("status", "failed")?;
-            map.serialize_entry("reason", reason)?;
-            map.end()
-        }
-    }
-}
-
-impl Bounded {
-    /// The tightest action interval over the methods that gave one.
-    pub fn best(&self) -> [f32; 2] {
-        let mut b = self.ibp.action;
-        for m in [self.crown, self.lp.clone().and_then(Result::ok)]
-            .into_iter()
-            .flatten()
-        {
-            b = [b[0].max(m.action[0]), b[1].min(m.action[1])];
-        }
-        b
-    }
+    /// Whether a property that is not certified fails the check (exit 1);
+    /// `false` makes it a finding that is reported but does not fail.
+    pub required: bool,
 }
 
 /// The next f32 towards −∞ (`up = false`) or +∞ of a finite `x` (MSRV 1.85 lacks `next_up`).
@@ -326,63 +274,6 @@ fn tighten(
     out
 }
 
-/// How a property ended.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[serde(tag = "status", rename_all = "snake_case")]
-pub enum Status {
-    /// Proved for every point of the box.
-    Certified {
-        /// The method that proved it (`ibp`, `crown`, `lp` or `bab`).
-        by: String,
-    },
-    /// A point of the box where the controller's action leaves the limits
-    /// (re-run through the interpreter).
-    Violated {
-        /// The point and the action there.
-        counterexample: Point,
-    },
-    /// Neither proved nor refuted within the budget.
-    Unknown {
-        /// Why.
-        reason: String,
-    },
-}
-
-/// Branch-and-bound statistics.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct BabStats {
-    /// Regions bounded.
-    pub branches: usize,
-    /// Regions proved.
-    pub certified: usize,
-    /// Regions left open when the search stopped.
-    pub open: usize,
-    /// Deepest split.
-    pub depth: usize,
-}
-
-/// The outcome for one property.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PropertyResult {
-    /// The property.
-    pub property: Property,
-    /// The hidden-state box of a recurrent policy (`[−1, 1]` per unit), if any.
-    pub hidden_box: Option<[f64; 2]>,
-    /// Outcome.
-    #[serde(flatten)]
-    pub status: Status,
-    /// Each method's bounds on the whole box.
-    pub bounds: Bounded,
-    /// Branch and bound, if it ran.
-    pub bab: Option<BabStats>,
-    /// Clarabel.
-    pub lp: LpStats,
-    /// Interpreter evaluations of the search.
-    pub evaluations: usize,
-    /// Wall time (s).
-    pub seconds: f64,
-}
-
 fn within(b: [f32; 2], low: f32, high: f32) -> bool {
     b[0] >= low && b[1] <= high
 }
@@ -498,92 +389,13 @@ pub fn certify(
         );
         return Ok(finish(Status::Unknown { reason }, None, stats, n));
     }
-    let (mut status, bab) =
-        branch_and_bound(&net, &region, p, opts, &mut probe, &full, &mut stats, start);
-    if let Status::Violated { counterexample } = status {
-        status = match confirm(model, p, counterexample) {
-            Some(cx) => Status::Violated { counterexample: cx },
-            None => Status::Unknown {
-                reason: "a candidate counterexample did not reproduce on the interpreter".into(),
-            },
-        };
-    }
+    let confirm_here = |cx| confirm(model, p, cx);
+    let search = bab::Search {
+        probe: &mut probe,
+        full: &full,
+        confirm: &confirm_here,
+    };
+    let (status, bab) = bab::branch_and_bound(&net, &region, p, opts, search, &mut stats, start);
     let n = probe.evaluations;
     Ok(finish(status, Some(bab), stats, n))
-}
-
-/// Splits the observation box until every region is proved, a counterexample turns up, or the budget ends.
-#[allow(clippy::too_many_arguments)]
-fn branch_and_bound(
-    net: &Net,
-    region: &Bounds,
-    p: &Property,
-    opts: &Options,
-    probe: &mut Probe<'_>,
-    full: &dyn Fn(&Bounds) -> Bounds,
-    stats: &mut LpStats,
-    start: Instant,
-) -> (Status, BabStats) {
-    let mut bab = BabStats::default();
-    let mut stack = vec![(region.clone(), 0usize)];
-    let sub = Options {
-        lp: opts.lp,
-        ..*opts
-    };
-    while let Some((r, depth)) = stack.pop() {
-        if bab.branches >= opts.max_branches || start.elapsed().as_secs_f64() > opts.time_limit_s {
-            bab.open = stack.len() + 1;
-            let reason = format!(
-                "budget reached ({} branches, {:.1} s): {} regions proved, {} open",
-                bab.branches,
-                start.elapsed().as_secs_f64(),
-                bab.certified,
-                bab.open
-            );
-            return (Status::Unknown { reason }, bab);
-        }
-        bab.branches += 1;
-        bab.depth = bab.depth.max(depth);
-        let b = bound(net, &r, p.action, &sub, stats);
-        if within(b.best(), p.low, p.high) {
-            bab.certified += 1;
-            continue;
-        }
-        if opts.attack {
-            let seed = opts.seed ^ (bab.branches as u64).wrapping_mul(0x9e37_79b9);
-            if let Some(cx) = attack::search(probe, &full(&r), p.low, p.high, 8, 8, seed) {
-                bab.open = stack.len();
-                return (Status::Violated { counterexample: cx }, bab);
-            }
-        }
-        // Split where width times sensitivity (central difference at the centre) is largest.
-        let fr = full(&r);
-        let centre: Vec<f64> = fr
-            .lo
-            .iter()
-            .zip(&fr.hi)
-            .map(|(l, h)| 0.5 * (l + h))
-            .collect();
-        let mut best = (0usize, -1.0f64);
-        for i in 0..r.len() {
-            let w = r.hi[i] - r.lo[i];
-            let mut xp = centre.clone();
-            let mut xm = centre.clone();
-            xp[i] = centre[i] + 0.25 * w;
-            xm[i] = centre[i] - 0.25 * w;
-            let s = f64::from((probe.eval(&xp).0 - probe.eval(&xm).0).abs());
-            let score = w * (s + 1e-9) / (region.hi[i] - region.lo[i]).max(1e-300);
-            if score > best.1 {
-                best = (i, score);
-            }
-        }
-        let i = best.0;
-        let mid = 0.5 * (r.lo[i] + r.hi[i]);
-        let (mut left, mut right) = (r.clone(), r);
-        left.hi[i] = mid;
-        right.lo[i] = mid;
-        stack.push((left, depth + 1));
-        stack.push((right, depth + 1));
-    }
-    (Status::Certified { by: "bab".into() }, bab)
 }

@@ -21,6 +21,7 @@
 //! limits = [-1.0, 1.0]
 //! box_from_log = "run.mcap"      # relative to this file
 //! margin = 0.1                   # fraction of each observed range added on both sides
+//! required = false               # a finding: reported, but does not fail the check
 //!
 //! [[property]]
 //! name = "lean and cart together"
@@ -84,6 +85,7 @@ struct RawProperty {
     obs_high: Option<Vec<f64>>,
     box_from_log: Option<PathBuf>,
     margin: Option<f64>,
+    required: Option<bool>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -224,6 +226,7 @@ pub fn load(path: &Path, model: &Model) -> Result<Spec, SpecError> {
                     high: hi as f32,
                     obs_low,
                     obs_high,
+                    required: p.required.unwrap_or(true),
                 });
             }
             (None, None, Some(rows), None) => {
