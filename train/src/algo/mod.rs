@@ -7,6 +7,7 @@
 pub mod elf;
 pub mod gae;
 pub mod gpo;
+mod loss;
 pub mod ppo;
 pub mod update;
 

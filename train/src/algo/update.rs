@@ -10,6 +10,9 @@
 //!   per sample by `w` and `1 − w`;
 //! - critic: `vf_coef·½·mean (V − R)²`; entropy bonus on the behaviour policy.
 //!
+//! Each term is one function in `loss.rs`, with its formula and its
+//! stop-gradients; `gradients` composes them for a minibatch.
+//!
 //! A recurrent learner's minibatches are whole sequences: `B / minibatches`
 //! envs with all `T` of their steps, run by backpropagation through time
 //! from the states the rollout began with (`Seqs`).
@@ -29,12 +32,12 @@ use rand::Rng;
 use serde::Serialize;
 
 use super::gae;
-use super::gpo::{backtrack_mask, double_clip_surrogate, support_mask, AlphaRule, MaskOn};
-use super::ppo::{clipped_surrogate, is_clipped};
+use super::gpo::AlphaRule;
+use super::loss;
+use super::ppo::is_clipped;
 use super::{GuiderLoss, RlWeight, Role, Spec};
 use crate::agent::{Agent, Memory};
 use crate::config::TrainConfig;
-use crate::dist::{categorical, DistKind};
 use crate::nets::Seq;
 use crate::optim::Adam;
 use crate::rollout::Rollout;
@@ -276,27 +279,16 @@ fn gradients(
     let logp_pi = dist.log_prob(&p_pi, &x);
     let mut d_pi = DMatrix::zeros(p_pi.nrows(), m);
 
-    // ADVISOR's auxiliary imitation policy and weights w = exp(−α·KL(μ̂ ‖ π_aux)).
+    // ADVISOR: per-sample cloning weights from its auxiliary imitation policy.
     let mut w_bc = vec![1.0; m];
     if let (Some(aux), Some(p_mu)) = (agent.aux.as_mut(), guider.as_ref()) {
-        let (p_aux, cache_aux) = aux.forward(&lx, seqs.aux.as_ref());
-        let kl_aux = dist.kl(p_mu, &p_aux);
-        let (_, g_aux) = dist.kl_grad(p_mu, &p_aux, &vec![inv_m; m]);
-        aux.backward(&cache_aux, &g_aux);
-        w_bc = kl_aux
-            .iter()
-            .map(|k| advisor_weight(*k, cfg.advisor_alpha))
-            .collect();
+        w_bc = loss::advisor(aux, dist, p_mu, &lx, seqs.aux.as_ref(), cfg.advisor_alpha);
         st.advisor_w = w_bc.iter().sum::<f64>() * inv_m;
     }
-
     if let Some(p_mu) = guider.as_ref() {
         st.kl = dist.kl(p_mu, &p_pi).iter().sum::<f64>() * inv_m;
-        // Learner BC: ∂/∂π of KL(μ̂ ‖ π), μ held fixed.
         if spec.learner_bc {
-            let w: Vec<f64> = w_bc.iter().map(|w| w * inv_m).collect();
-            let (_, g_q) = dist.kl_grad(p_mu, &p_pi, &w);
-            d_pi += g_q;
+            d_pi += loss::learner_bc(dist, p_mu, &p_pi, &w_bc);
         }
     }
     // Only a trained guider receives gradients (a frozen teacher has none).
@@ -306,56 +298,27 @@ fn gradients(
         .map(|p| DMatrix::zeros(p.nrows(), m));
     if let (Some(p_mu), Some(d_mu)) = (guider.as_ref(), d_mu.as_mut()) {
         let logp_mu = dist.log_prob(p_mu, &x);
-        // Guider RL term.
-        let mut dlogp_mu = vec![0.0; m];
-        let mut kl_w = vec![0.0; m];
-        for b in 0..m {
-            let g = match spec.guider {
-                GuiderLoss::DoubleClip => {
-                    let masked = match (cfg.mask_on, dist) {
-                        (MaskOn::Support, DistKind::Categorical { .. }) => support_mask(
-                            &categorical::log_softmax(p_mu, b),
-                            &categorical::log_softmax(&p_pi, b),
-                            cfg.inner_clip,
-                        ),
-                        _ => backtrack_mask(logp_mu[b], logp_pi[b], cfg.inner_clip),
-                    };
-                    kl_w[b] = f64::from(u8::from(masked)) * inv_m;
-                    st.mask_frac += f64::from(u8::from(masked)) * inv_m;
-                    double_clip_surrogate(
-                        logp_mu[b],
-                        logp_pi[b],
-                        logp_b[b],
-                        adv[b],
-                        cfg.inner_clip,
-                        cfg.clip_eps,
-                        cfg.halt,
-                    )
-                    .1
-                }
-                GuiderLoss::Penalty => {
-                    kl_w[b] = alpha * inv_m;
-                    clipped_surrogate(logp_mu[b], logp_b[b], adv[b], cfg.clip_eps, f64::INFINITY).1
-                }
-                GuiderLoss::Ppo => {
-                    clipped_surrogate(logp_mu[b], logp_b[b], adv[b], cfg.clip_eps, f64::INFINITY).1
-                }
-                GuiderLoss::None | GuiderLoss::Teacher => 0.0,
-            };
-            dlogp_mu[b] = -g * inv_m;
-        }
-        *d_mu += dist.log_prob_grad(p_mu, &x, &dlogp_mu);
-        // Backtracking: ∂/∂μ of KL(μ ‖ π̂), π held fixed.
-        if kl_w.iter().any(|w| *w != 0.0) {
-            let (g_p, _) = dist.kl_grad(p_mu, &p_pi, &kl_w);
-            *d_mu += g_p;
+        let g = loss::guider_rl(
+            spec.guider,
+            cfg,
+            dist,
+            p_mu,
+            &p_pi,
+            &logp_mu,
+            &logp_pi,
+            &logp_b,
+            &adv,
+            alpha,
+        );
+        st.mask_frac = g.mask_frac;
+        *d_mu += dist.log_prob_grad(p_mu, &x, &g.dlogp);
+        if g.kl_w.iter().any(|w| *w != 0.0) {
+            *d_mu += loss::backtrack(dist, p_mu, &p_pi, &g.kl_w);
         }
         if spec.behaviour == Role::Guider {
             behaviour_stats(&mut st, &logp_mu, &logp_b, cfg.clip_eps);
         }
     }
-
-    // Learner RL term on the behaviour data.
     let rl_w: Vec<f64> = match spec.learner_rl {
         RlWeight::Zero => vec![0.0; m],
         RlWeight::One => vec![1.0; m],
@@ -363,37 +326,22 @@ fn gradients(
         RlWeight::Fixed => vec![cfg.rl_coef; m],
         RlWeight::Advisor => w_bc.iter().map(|w| 1.0 - w).collect(),
     };
-    if rl_w.iter().any(|w| *w != 0.0) {
-        let dlogp: Vec<f64> = (0..m)
-            .map(|b| {
-                -rl_w[b]
-                    * clipped_surrogate(
-                        logp_pi[b],
-                        logp_b[b],
-                        adv[b],
-                        cfg.clip_eps,
-                        cfg.max_log_ratio,
-                    )
-                    .1
-                    * inv_m
-            })
-            .collect();
-        d_pi += dist.log_prob_grad(&p_pi, &x, &dlogp);
+    if let Some(g) = loss::learner_rl(cfg, dist, &p_pi, &x, &logp_pi, &logp_b, &adv, &rl_w) {
+        d_pi += g;
     }
     // The learner's ratio to β where it acts or no guider is trained (a frozen teacher's is 1).
     if spec.behaviour == Role::Learner || !spec.guider.trains_guider() {
         behaviour_stats(&mut st, &logp_pi, &logp_b, cfg.clip_eps);
     }
-
     // Entropy bonus on the behaviour policy (on the learner where a frozen teacher acts).
     let guider_bonus = spec.behaviour == Role::Guider && spec.guider.trains_guider();
     let behaviour_p = match (guider_bonus, guider.as_ref()) {
         (true, Some(p)) => p,
         _ => &p_pi,
     };
-    st.entropy = dist.entropy(behaviour_p).iter().sum::<f64>() * inv_m;
-    if cfg.ent_coef != 0.0 {
-        let g = dist.entropy_grad(behaviour_p, &vec![-cfg.ent_coef * inv_m; m]);
+    let (entropy, g) = loss::entropy_bonus(dist, behaviour_p, cfg.ent_coef);
+    st.entropy = entropy;
+    if let Some(g) = g {
         match (guider_bonus, d_mu.as_mut()) {
             (true, Some(d)) => *d += g,
             _ => d_pi += g,
@@ -409,9 +357,9 @@ fn gradients(
     let (value_loss, ()) = rayon::join(
         || {
             let (v, cache_v) = critic.forward(&cx, seqs.critic.as_ref());
-            let dv = DMatrix::from_fn(1, m, |_, b| cfg.vf_coef * (v[b] - ret[b]) * inv_m);
+            let (value_loss, dv) = loss::value(&v, &ret, cfg.vf_coef);
             critic.backward(&cache_v, &dv);
-            (0..m).map(|b| 0.5 * (v[b] - ret[b]).powi(2)).sum::<f64>() * inv_m
+            value_loss
         },
         || match pass {
             Pass::Fused(cache) => {
@@ -435,13 +383,6 @@ fn gradients(
     );
     st.value_loss = value_loss;
     st
-}
-
-/// ADVISOR's per-sample weight of cloning, `w = exp(−α·KL(μ ‖ π_aux))`
-/// (PPO gets `1 − w`): near 1 where the auxiliary imitation policy, which
-/// sees what the learner sees, can follow the teacher, near 0 where it cannot.
-pub fn advisor_weight(kl_teacher_aux: f64, alpha: f64) -> f64 {
-    (-alpha * kl_teacher_aux).exp()
 }
 
 /// How the actors' forward passes were run, for their backward passes.
@@ -478,8 +419,10 @@ fn behaviour_stats(st: &mut UpdateStats, logp: &[f64], logp_b: &[f64], eps: f64)
 
 #[cfg(test)]
 mod tests {
+    use super::loss::advisor_weight;
     use super::*;
     use crate::algo::Algo;
+    use crate::dist::categorical;
     use crate::env;
     use crate::nets::Param;
     use crate::rollout::collect;
