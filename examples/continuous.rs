@@ -51,7 +51,7 @@ fn main() {
     .unwrap();
     writeln!(
         md,
-        "Learner (and guider) undiscounted return at the end of training, mean ± std over {seeds} seeds; \
+        "Learner (and guider) undiscounted return at the end of training, mean ± sd (n − 1) over {seeds} seeds; \
          each value is the mean of {EVAL_EPISODES} sampled evaluation episodes. `-hard`: velocities removed \
          from the learner's view and Gaussian noise σ 0.3 on the rest; the guider sees the full noiseless state.\n"
     )

@@ -10,11 +10,12 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::sync::Mutex;
 
+use gpo_report::plot::{mean_curves, CurveGroup};
+use gpo_report::stats::{mean_sd_cell, Summary};
 use gpo_train::algo::{Algo, Role};
 use gpo_train::config::TrainConfig;
 use gpo_train::env::TaskRef;
 use gpo_train::eval::evaluate;
-use gpo_train::plot::{mean_curves, mean_std, mean_std_cell, CurveGroup};
 use gpo_train::trainer::Trainer;
 
 const TASKS: [&str; 2] = ["tigerdoor", "tigerdoor-alt"];
@@ -118,7 +119,7 @@ fn main() {
     writeln!(md, "# Didactic result: TigerDoor and TigerDoor-alt\n").unwrap();
     writeln!(
         md,
-        "Learner (and guider) undiscounted return after {steps} environment steps, mean ± std over {seeds} seeds; \
+        "Learner (and guider) undiscounted return after {steps} environment steps, mean ± sd (n − 1) over {seeds} seeds; \
          each value is the mean over {EVAL_EPISODES} sampled evaluation episodes. Optimal learner: 0.9 (TigerDoor), \
          1.0 (TigerDoor-alt); a learner that clones the privileged guider: 0.5 and 0.75.\n"
     )
@@ -132,24 +133,18 @@ fn main() {
             let c = cell(task, algo);
             let l: Vec<f64> = c.iter().map(|r| r.learner).collect();
             let g: Vec<f64> = c.iter().filter_map(|r| r.guider).collect();
-            write!(
-                row,
-                " {} | {} |",
-                mean_std_cell(&l, 3),
-                mean_std_cell(&g, 3)
-            )
-            .unwrap();
+            write!(row, " {} | {} |", mean_sd_cell(&l, 3), mean_sd_cell(&g, 3)).unwrap();
         }
         writeln!(md, "{row}").unwrap();
     }
     let tput = |task: &str, algo: Algo| {
-        mean_std(
+        Summary::of(
             &cell(task, algo)
                 .iter()
                 .map(|r| r.steps_per_s)
                 .collect::<Vec<_>>(),
         )
-        .0
+        .mean
     };
     writeln!(
         md,
@@ -177,7 +172,7 @@ fn main() {
             .collect();
         mean_curves(
             &out.join(format!("didactic-{task}.svg")),
-            &format!("{task}: learner return (mean ± std, {seeds} seeds)"),
+            &format!("{task}: learner return (mean ± sd (n − 1), {seeds} seeds)"),
             &groups,
         )
         .unwrap();

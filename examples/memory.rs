@@ -73,7 +73,7 @@ fn main() {
     writeln!(md, "# Memory tasks with GRU learners (POPGym semantics)\n").unwrap();
     writeln!(
         md,
-        "Learner (and guider) episode return at the end of training, mean ± std over {seeds} seeds; \
+        "Learner (and guider) episode return at the end of training, mean ± sd (n − 1) over {seeds} seeds; \
          each value is the mean of {EVAL_EPISODES} evaluation episodes with sampled actions \
          (`argmax`: the deployed, deterministic action the exported controller takes). Returns are \
          POPGym's, 1.0 at best. The learner is a GRU network (encoder 64 LeakyReLU → GRU 64 → 64 → \

@@ -22,11 +22,12 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use gpo_report::plot::{self, mean_series};
+use gpo_report::stats::{mean_sd_cell, Summary};
 use gpo_train::algo::{Algo, Role};
 use gpo_train::config::TrainConfig;
 use gpo_train::env::physics::Level;
 use gpo_train::eval::evaluate;
-use gpo_train::plot::{self, mean_series, mean_std, mean_std_cell};
 use gpo_train::trainer::Trainer;
 use serde::{Deserialize, Serialize};
 
@@ -257,7 +258,7 @@ fn section(md: &mut String, out: &Path, task: &str, runs: &[Run], teachers: &[Ru
         .filter(|r| (r.seed as usize) < seeds)
         .collect();
     let t_ret = values(&t, |r| Some(r.learner));
-    let (t_mean, _) = mean_std(&t_ret);
+    let t_mean = Summary::of(&t_ret).mean;
     let t_steps = t.first().map_or(0, |r| r.steps);
     writeln!(
         md,
@@ -268,7 +269,7 @@ fn section(md: &mut String, out: &Path, task: &str, runs: &[Run], teachers: &[Ru
         md,
         "Teacher: `ppo` on `{base}` (full observation), {t_steps} env steps each — the teacher-first \
          rows' extra cost — return {} on `{base}`.\n",
-        mean_std_cell(&t_ret, 1)
+        mean_sd_cell(&t_ret, 1)
     )
     .unwrap();
     writeln!(
@@ -284,15 +285,15 @@ fn section(md: &mut String, out: &Path, task: &str, runs: &[Run], teachers: &[Ru
         let g = values(&c, |r| r.guider);
         let kl = values(&c, |r| r.kl.last().map(|p| p.1));
         let total = steps + t_steps;
-        let (secs, _) = mean_std(&values(&c, |r| Some(r.seconds)));
+        let secs = Summary::of(&values(&c, |r| Some(r.seconds))).mean;
         writeln!(
             md,
             "| `{}` | {} | {} | {} | {} | {total} | {secs:.0} |",
             algo.name(),
-            mean_std_cell(&l, 1),
-            mean_std_cell(&ratio, 2),
-            mean_std_cell(&g, 1),
-            mean_std_cell(&kl, 3),
+            mean_sd_cell(&l, 1),
+            mean_sd_cell(&ratio, 2),
+            mean_sd_cell(&g, 1),
+            mean_sd_cell(&kl, 3),
         )
         .unwrap();
     }
@@ -313,13 +314,15 @@ fn section(md: &mut String, out: &Path, task: &str, runs: &[Run], teachers: &[Ru
     };
     plot::curves(
         &out.join(format!("teacher-{task}.svg")),
-        &format!("{task}: learner return (mean ± std, {seeds} seeds)"),
+        &format!("{task}: learner return (mean ± sd (n − 1), {seeds} seeds)"),
         &series(|r| &r.curve, &ALGOS),
     )
     .unwrap();
     plot::chart(
         &out.join(format!("teacher-kl-{task}.svg")),
-        &format!("{task}: KL(teacher ‖ student) during training (mean ± std, {seeds} seeds)"),
+        &format!(
+            "{task}: KL(teacher ‖ student) during training (mean ± sd (n − 1), {seeds} seeds)"
+        ),
         ("environment steps", "mean KL(μ ‖ π) on the batch"),
         &series(|r| &r.kl, &ALGOS),
     )
@@ -395,7 +398,7 @@ fn main() {
     .unwrap();
     writeln!(
         md,
-        "Learner return at the end of training (mean ± std over the seeds each section states; 100 sampled episodes per run). \
+        "Learner return at the end of training (mean ± sd (n − 1) over the seeds each section states; 100 sampled episodes per run). \
          `÷ teacher`: learner return over the teacher's mean return on the full-observation task, the paper's \
          normalisation. KL(μ ‖ π) is the mean over the last iteration's batch. Equal env steps for every \
          student; teacher-first rows also spent the teacher's steps.\n\n\
@@ -426,9 +429,9 @@ fn main() {
                 "| {label} | `{}` | {} | {} | {} | {} |",
                 algo.name(),
                 file.map_or("—".to_owned(), |f| format!("`{f}`")),
-                mean_std_cell(&values(&c, |r| Some(r.learner)), 1),
-                mean_std_cell(&values(&c, |r| r.guider), 1),
-                mean_std_cell(&values(&c, |r| r.kl.last().map(|p| p.1)), 3),
+                mean_sd_cell(&values(&c, |r| Some(r.learner)), 1),
+                mean_sd_cell(&values(&c, |r| r.guider), 1),
+                mean_sd_cell(&values(&c, |r| r.kl.last().map(|p| p.1)), 3),
             )
             .unwrap();
         }

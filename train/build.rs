@@ -1,4 +1,4 @@
-//! Extracts the doc comment of every `TrainConfig` field from `src/config.rs`,
+//! Extracts the doc comment of every `TrainConfig` field from `src/config/mod.rs`,
 //! so `gpo config --print-default` comments each key with the same text the
 //! rustdoc shows (one source, no table to keep in step by hand).
 // A build script reports a broken input by panicking; that is its interface.
@@ -7,9 +7,9 @@
 use std::path::PathBuf;
 
 fn main() {
-    println!("cargo:rerun-if-changed=src/config.rs");
-    let src = std::fs::read_to_string("src/config.rs").expect("src/config.rs is readable");
-    let file = syn::parse_file(&src).expect("src/config.rs parses");
+    println!("cargo:rerun-if-changed=src/config/mod.rs");
+    let src = std::fs::read_to_string("src/config/mod.rs").expect("src/config/mod.rs is readable");
+    let file = syn::parse_file(&src).expect("src/config/mod.rs parses");
     let mut out = String::new();
     for item in &file.items {
         let syn::Item::Struct(s) = item else { continue };
@@ -36,7 +36,7 @@ fn main() {
                 .collect();
             assert!(
                 !doc.is_empty(),
-                "src/config.rs: field `{}::{name}` needs a doc comment (gpo config prints it)",
+                "src/config/mod.rs: field `{}::{name}` needs a doc comment (gpo config prints it)",
                 s.ident
             );
             rows.push_str(&format!(

@@ -4,11 +4,12 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use gpo_report::plot::{mean_curves, CurveGroup};
+use gpo_report::stats::{mean_sd_cell, Summary};
 use gpo_train::algo::{Algo, Role};
 use gpo_train::config::TrainConfig;
 use gpo_train::env::TaskRef;
 use gpo_train::eval::evaluate;
-use gpo_train::plot::{mean_curves, mean_std, mean_std_cell, CurveGroup};
 use gpo_train::trainer::Trainer;
 
 /// `[SEEDS [OUT_DIR [TASK…]]]` from the command line, with defaults.
@@ -87,10 +88,11 @@ pub fn train(task: &str, algo: Algo, seed: u64, steps: Option<u64>, episodes: us
     }
 }
 
-/// Mean and std of the learner return of `algo` on `task` over its runs.
+/// Mean and sample sd (n − 1) of the learner return of `algo` on `task` over its runs.
 pub fn learner_stats(runs: &[Run], task: &str, algo: Algo) -> (f64, f64) {
     let v: Vec<f64> = cell(runs, task, algo).iter().map(|r| r.learner).collect();
-    mean_std(&v)
+    let s = Summary::of(&v);
+    (s.mean, s.sd)
 }
 
 fn cell<'a>(runs: &'a [Run], task: &str, algo: Algo) -> Vec<&'a Run> {
@@ -131,9 +133,9 @@ pub fn section(
         let l: Vec<f64> = c.iter().map(|r| r.learner).collect();
         let d: Vec<f64> = c.iter().map(|r| r.deployed).collect();
         let g: Vec<f64> = c.iter().filter_map(|r| r.guider).collect();
-        let (tp, _) = mean_std(&c.iter().map(|r| r.steps_per_s).collect::<Vec<_>>());
+        let tp = Summary::of(&c.iter().map(|r| r.steps_per_s).collect::<Vec<_>>()).mean;
         let dcell = if deployed {
-            format!(" {} |", mean_std_cell(&d, digits))
+            format!(" {} |", mean_sd_cell(&d, digits))
         } else {
             String::new()
         };
@@ -141,8 +143,8 @@ pub fn section(
             md,
             "| `{}` | {} |{dcell} {} | {tp:.0} |",
             algo.name(),
-            mean_std_cell(&l, digits),
-            mean_std_cell(&g, digits)
+            mean_sd_cell(&l, digits),
+            mean_sd_cell(&g, digits)
         )
         .unwrap();
     }
@@ -159,7 +161,7 @@ pub fn section(
         .collect();
     mean_curves(
         &out.join(format!("{prefix}-{task}.svg")),
-        &format!("{task}: learner return (mean ± std, {seeds} seeds)"),
+        &format!("{task}: learner return (mean ± sd (n − 1), {seeds} seeds)"),
         &groups,
     )
     .unwrap();

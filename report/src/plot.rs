@@ -4,7 +4,8 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::{Result, TrainError};
+use crate::stats::Summary;
+use crate::{ReportError, Result};
 
 /// One named curve of `(env_steps, return)` points.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,9 +42,9 @@ pub fn curves(path: &Path, title: &str, series: &[Series]) -> Result<()> {
 /// Draws `series` into an SVG at `path`, with axis labels `(x, y)`; the y
 /// range covers every point and band, the x range starts at 0.
 pub fn chart(path: &Path, title: &str, axes: (&str, &str), series: &[Series]) -> Result<()> {
-    let err = |e: String| TrainError::Io {
-        path: path.display().to_string(),
-        source: std::io::Error::other(e),
+    let err = |message: String| ReportError::Plot {
+        path: path.to_path_buf(),
+        message,
     };
     let all: Vec<(f64, f64)> = series
         .iter()
@@ -116,27 +117,18 @@ pub fn chart(path: &Path, title: &str, axes: (&str, &str), series: &[Series]) ->
     root.present().map_err(|e| err(e.to_string()))
 }
 
-/// Mean and population standard deviation of `v` (`(NaN, NaN)` when empty).
-pub fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    (
-        m,
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt(),
-    )
-}
-
-/// The mean curve of several runs (truncated to the shortest) with a ± std
-/// band; every run must have its points at the same steps.
+/// The mean curve of several runs (truncated to the shortest) with a ± sd
+/// band (the sample standard deviation, n − 1); every run must have its
+/// points at the same steps.
 pub fn mean_series(label: &str, runs: &[&[(f64, f64)]]) -> Series {
     let len = runs.iter().map(|r| r.len()).min().unwrap_or(0);
     let mut points = Vec::with_capacity(len);
     let mut band = Vec::with_capacity(len);
     for i in 0..len {
         let ys: Vec<f64> = runs.iter().map(|r| r[i].1).collect();
-        let (m, s) = mean_std(&ys);
-        points.push((runs[0][i].0, m));
-        band.push(s);
+        let s = Summary::of(&ys);
+        points.push((runs[0][i].0, s.mean));
+        band.push(s.sd);
     }
     Series {
         label: label.to_owned(),
@@ -148,7 +140,7 @@ pub fn mean_series(label: &str, runs: &[&[(f64, f64)]]) -> Series {
 /// A labelled group of runs' learning curves (points `(env_steps, return)`).
 pub type CurveGroup<'a> = (&'a str, Vec<&'a [(f64, f64)]>);
 
-/// Writes [`curves`] of the mean (± std) learning curve of each labelled
+/// Writes [`curves`] of the mean (± sd) learning curve of each labelled
 /// group of runs.
 pub fn mean_curves(path: &Path, title: &str, groups: &[CurveGroup<'_>]) -> Result<()> {
     let series: Vec<Series> = groups
@@ -156,13 +148,4 @@ pub fn mean_curves(path: &Path, title: &str, groups: &[CurveGroup<'_>]) -> Resul
         .map(|(label, runs)| mean_series(label, runs))
         .collect();
     curves(path, title, &series)
-}
-
-/// `"m ± s"` of `v` with `digits` decimals, or `"—"` when `v` is empty (a table cell).
-pub fn mean_std_cell(v: &[f64], digits: usize) -> String {
-    if v.is_empty() {
-        return "—".to_owned();
-    }
-    let (m, s) = mean_std(v);
-    format!("{m:.digits$} ± {s:.digits$}")
 }

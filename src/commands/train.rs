@@ -9,12 +9,12 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use gpo_report::plot::{self, Series};
 use gpo_train::algo::{Algo, Role};
 use gpo_train::checkpoint::Checkpoint;
 use gpo_train::config::{TrainConfig, DEFAULT_ALGO, DEFAULT_TASK};
 use gpo_train::env;
 use gpo_train::eval::evaluate;
-use gpo_train::plot::{self, Series};
 use gpo_train::trainer::Trainer;
 use serde::{Deserialize, Serialize};
 

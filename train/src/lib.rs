@@ -7,7 +7,7 @@
 //! - [`config`]: every hyperparameter, per-task defaults, TOML overrides.
 //! - [`trainer`]: the training loop ([`trainer::Trainer`]), checkpoints ([`checkpoint`]).
 //! - [`algo`]: PPO, PPO-asym, the GPO variants, ADVISOR-co, A2D; [`env`](mod@env): the tasks.
-//! - [`eval`]: returns of learner and guider; [`plot`]: SVG curves.
+//! - [`eval`]: returns of learner and guider (curves are drawn by `gpo-report`).
 //!
 //! A short run that trains, checkpoints, resumes bit-exactly and evaluates:
 //!
@@ -47,7 +47,6 @@ pub mod eval;
 pub mod nets;
 pub mod normalizer;
 pub mod optim;
-pub mod plot;
 pub mod rollout;
 pub mod teacher;
 pub mod trainer;
@@ -66,6 +65,14 @@ pub enum TrainError {
         path: String,
         /// What is wrong, naming the key.
         message: String,
+    },
+    /// A configuration value is out of range.
+    #[error("{path}: {source}")]
+    InvalidConfig {
+        /// The file (or `--flag`) the configuration came from.
+        path: String,
+        /// The key, its value and what it must be.
+        source: crate::config::ConfigError,
     },
     /// The task name is not known.
     #[error("unknown task {name:?}{}; `gpo tasks` lists them", suggestion.as_ref().map(|s| format!(" (did you mean {s:?}?)")).unwrap_or_default())]

@@ -138,9 +138,9 @@ impl Trainer {
     }
 
     fn build(cfg: TrainConfig, source: TeacherSource) -> Result<Self> {
-        cfg.validate().map_err(|message| TrainError::Config {
+        cfg.validate().map_err(|source| TrainError::InvalidConfig {
             path: "configuration".into(),
-            message,
+            source,
         })?;
         let env = make_env(&cfg)?;
         let spec = env.spec().clone();

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use gpo_train::plot::{self, Series};
+use gpo_report::plot::{self, Series};
 use gpo_verify::log::Step;
 
 use super::{PipelineResult, StageStatus};
