@@ -1,4 +1,4 @@
-//! `gpo train`, `gpo eval`, `gpo tasks`, `gpo algos` behave as DESIGN.md's contract says.
+//! `gpo train`, `gpo eval`, `gpo tasks`, `gpo algos` behave as the command-line contract in docs/design.md says.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod support;

@@ -1,6 +1,6 @@
 //! GRU cell in PyTorch's convention, run over whole sequences with backpropagation through time.
 //!
-//! Gate order r, z, n (DESIGN.md, ONNX `linear_before_reset = 1`):
+//! Gate order r, z, n (docs/design.md, ONNX `linear_before_reset = 1`):
 //! `r = σ(W_ir x + b_ir + W_hr h + b_hr)`, `z = σ(W_iz x + b_iz + W_hz h + b_hz)`,
 //! `n = tanh(W_in x + b_in + r ⊙ (W_hn h + b_hn))`, `h' = (1 − z) ⊙ n + z ⊙ h`.
 //!

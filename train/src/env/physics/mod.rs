@@ -1,6 +1,6 @@
 //! Rapier2d control tasks under partial observability, stepped in parallel with rayon.
 //!
-//! Every task has five variants (DESIGN.md): `name` (full observation),
+//! Every task has five variants (docs/design.md): `name` (full observation),
 //! `name-stateless` (velocities removed), and `name-easy/-medium/-hard`
 //! (velocities removed, Gaussian noise σ = 0.1/0.2/0.3 on every remaining
 //! entry); a `noise` override replaces σ on any variant. Noise is drawn fresh
