@@ -1,4 +1,9 @@
 //! Typed errors of `gpo-export`: every message names the file, the field and the value.
+//!
+//! [`ExportError`] is the crate's one error type; [`ModelError`] (an
+//! in-memory model, no file) and [`ImportError`](crate::onnx::ImportError)
+//! are its variants' payloads, returned as they are by the functions that
+//! can fail only that way, and `?` converts both into it.
 
 use std::path::PathBuf;
 
@@ -113,6 +118,9 @@ pub enum ExportError {
     /// An in-memory model is invalid.
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// An ONNX or `.nnet` file could not be imported (the node, tensor or line named).
+    #[error(transparent)]
+    Import(#[from] crate::onnx::ImportError),
     /// The output directory exists and overwriting was not asked for.
     #[error("{}: already exists; pass --force to replace it", path.display())]
     OutputExists {

@@ -67,6 +67,9 @@
 //! ```
 
 pub mod bounds;
+pub mod error;
 pub mod firmware;
 pub mod log;
 pub mod replay;
+
+pub use error::{Result, UnknownName, VerifyError};

@@ -214,7 +214,7 @@ impl Const {
 }
 
 /// Decodes a tensor's values (`raw_data` little-endian, or the typed field).
-pub fn decode_tensor(t: &TensorProto) -> Result<Const, String> {
+pub(crate) fn decode_tensor(t: &TensorProto) -> Result<Const, String> {
     if t.data_location == 1 {
         return Err("its data is stored in an external file, which is not supported: re-export with the weights inside the model (`torch.onnx.export` does so below 2 GiB)".into());
     }

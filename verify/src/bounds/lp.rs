@@ -17,19 +17,75 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus as SolverStatus0, SupportedConeT,
 };
 
 use super::ibp::{affine_rounding, Bounds};
 use super::net::{Act, Op, U32};
 use super::relax::Lines;
 
+/// How clarabel stopped, when it did not solve the LP: every status other
+/// than `Solved` is an outcome, and none of them yields a bound.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverStatus {
+    /// Solved only to the reduced tolerances.
+    AlmostSolved,
+    /// The primal is infeasible.
+    PrimalInfeasible,
+    /// The dual is infeasible.
+    DualInfeasible,
+    /// Infeasible to the reduced tolerances.
+    AlmostPrimalInfeasible,
+    /// Dual-infeasible to the reduced tolerances.
+    AlmostDualInfeasible,
+    /// The iteration limit was reached.
+    MaxIterations,
+    /// The time limit was reached.
+    MaxTime,
+    /// The step length became too small.
+    InsufficientProgress,
+    /// A numerical error in the factorisation.
+    NumericalError,
+    /// Clarabel reported that it had not run.
+    Unsolved,
+    /// A callback stopped the solver.
+    CallbackTerminated,
+}
+
+impl SolverStatus {
+    /// Ours for clarabel's; `None` for `Solved`.
+    fn of(s: SolverStatus0) -> Option<SolverStatus> {
+        Some(match s {
+            SolverStatus0::Solved => return None,
+            SolverStatus0::AlmostSolved => SolverStatus::AlmostSolved,
+            SolverStatus0::PrimalInfeasible => SolverStatus::PrimalInfeasible,
+            SolverStatus0::DualInfeasible => SolverStatus::DualInfeasible,
+            SolverStatus0::AlmostPrimalInfeasible => SolverStatus::AlmostPrimalInfeasible,
+            SolverStatus0::AlmostDualInfeasible => SolverStatus::AlmostDualInfeasible,
+            SolverStatus0::MaxIterations => SolverStatus::MaxIterations,
+            SolverStatus0::MaxTime => SolverStatus::MaxTime,
+            SolverStatus0::InsufficientProgress => SolverStatus::InsufficientProgress,
+            SolverStatus0::NumericalError => SolverStatus::NumericalError,
+            SolverStatus0::Unsolved => SolverStatus::Unsolved,
+            SolverStatus0::CallbackTerminated => SolverStatus::CallbackTerminated,
+        })
+    }
+}
+
+impl std::fmt::Display for SolverStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // The names clarabel itself prints.
+        std::fmt::Debug::fmt(self, f)
+    }
+}
+
 /// Why an LP gave no bound.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum LpError {
     /// Clarabel stopped with a status other than `Solved`.
     #[error("clarabel status {0}")]
-    Status(String),
+    Status(SolverStatus),
     /// Clarabel refused the problem data.
     #[error("clarabel setup: {0}")]
     Setup(String),
@@ -205,8 +261,8 @@ impl Lp {
         let (n, m) = self.size();
         stats.variables = stats.variables.max(n);
         stats.constraints = stats.constraints.max(m);
-        if sol.status != SolverStatus::Solved {
-            return Err(LpError::Status(format!("{:?}", sol.status)));
+        if let Some(status) = SolverStatus::of(sol.status) {
+            return Err(LpError::Status(status));
         }
         let z: Vec<f64> = sol.z.iter().map(|v| v.max(0.0)).collect();
         let (mut bound, mut mag) = (0.0f64, 0.0f64);
@@ -275,7 +331,7 @@ mod tests {
         let mut stats = LpStats::default();
         let mut lp = Lp::with_max_iter(&ops, &c.bounds, &c.lines, 1).unwrap();
         match lp.output_bounds(0, &mut stats) {
-            Err(LpError::Status(s)) => assert_eq!(s, "MaxIterations"),
+            Err(LpError::Status(s)) => assert_eq!(s, SolverStatus::MaxIterations),
             other => panic!("{other:?}"),
         }
         let mut lp = Lp::new(&ops, &c.bounds, &c.lines).unwrap();

@@ -34,7 +34,7 @@ use serde::Serialize;
 
 use attack::{Point, Probe};
 use ibp::Bounds;
-use lp::{Lp, LpError, LpStats};
+use lp::{Lp, LpStats};
 use net::{Net, Op, Segment};
 pub use outcome::{BabStats, Bounded, MethodBound, PropertyResult, Status};
 
@@ -81,9 +81,9 @@ pub const METHODS: [&str; 6] = ["ibp", "crown", "lp", "lp-tighten", "bab", "atta
 impl Options {
     /// These options with only the named methods on (IBP always runs: the
     /// others intersect with it); `Err` names an unknown method.
-    pub fn select(mut self, methods: &[String]) -> Result<Options, String> {
+    pub fn select(mut self, methods: &[String]) -> Result<Options, crate::UnknownName> {
         if let Some(bad) = methods.iter().find(|m| !METHODS.contains(&m.as_str())) {
-            return Err(format!("{bad:?} is not a method ({})", METHODS.join(", ")));
+            return Err(crate::UnknownName::new("a method", bad, &METHODS));
         }
         let has = |x: &str| methods.iter().any(|m| m == x);
         self.crown = has("crown");
@@ -219,7 +219,6 @@ pub fn bound(net: &Net, region: &Bounds, k: usize, opts: &Options, stats: &mut L
                                     let o = c.bounds.last().unwrap_or(region);
                                     m(lo.max(o.lo[k]), hi.min(o.hi[k]))
                                 })
-                                .map_err(|e: LpError| e.to_string())
                         })
                     } else {
                         None

@@ -3,7 +3,7 @@
 use serde::Serialize;
 
 use super::attack::Point;
-use super::lp::LpStats;
+use super::lp::{LpError, LpStats};
 use super::Property;
 
 /// Bounds on the pre-head value and on the action, from one method.
@@ -25,11 +25,11 @@ pub struct Bounded {
     /// LP, if run: a bound, or why there is none. In JSON
     /// `{"status": "solved", "pre_head", "action"}` or `{"status": "failed", "reason"}`.
     #[serde(serialize_with = "lp_json")]
-    pub lp: Option<Result<MethodBound, String>>,
+    pub lp: Option<Result<MethodBound, LpError>>,
 }
 
 fn lp_json<S: serde::Serializer>(
-    lp: &Option<Result<MethodBound, String>>,
+    lp: &Option<Result<MethodBound, LpError>>,
     s: S,
 ) -> Result<S::Ok, S::Error> {
     use serde::ser::SerializeMap;
@@ -45,7 +45,7 @@ fn lp_json<S: serde::Serializer>(
         Some(Err(reason)) => {
             let mut map = s.serialize_map(Some(2))?;
             map.serialize_entry("status", "failed")?;
-            map.serialize_entry("reason", reason)?;
+            map.serialize_entry("reason", &reason.to_string())?;
             map.end()
         }
     }

@@ -156,7 +156,9 @@ pub fn load(path: &Path, model: &Model) -> Result<Spec, SpecError> {
     let mut options = Options::default();
     if let Some(o) = raw.options {
         if let Some(m) = o.methods {
-            options = options.select(&m).map_err(|r| err("options.methods", r))?;
+            options = options
+                .select(&m)
+                .map_err(|r| err("options.methods", r.to_string()))?;
         }
         if o.lp_tighten == Some(true) {
             options.lp_tighten = true;

@@ -55,7 +55,8 @@ pub enum ScanErrorKind {
 }
 
 /// Where and why a scan stopped.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{} at byte {offset}: {reason}", match kind { ScanErrorKind::Truncated => "truncated", ScanErrorKind::Corrupt => "corrupt" })]
 pub struct ScanError {
     /// Truncation or corruption.
     pub kind: ScanErrorKind,

@@ -49,16 +49,21 @@ macro_rules! names {
             }
         }
         impl FromStr for $t {
-            type Err = String;
-            fn from_str(s: &str) -> Result<Self, String> {
+            type Err = crate::UnknownName;
+            fn from_str(s: &str) -> Result<Self, crate::UnknownName> {
                 match s {
                     $($s => Ok($v),)+
-                    other => Err(format!("is {other:?}, expected one of {}", [$($s),+].join(", "))),
+                    other => Err(crate::UnknownName::new(concat!("a ", stringify!($t)), other, &[$($s),+])),
                 }
             }
         }
     };
 }
+/// `is "x", expected one of a, b`: the message after the field's name.
+fn expected_one_of(e: crate::UnknownName) -> String {
+    format!("is {:?}, expected one of {}", e.name, e.known.join(", "))
+}
+
 names!(Reference, Reference::BitExact => "bit-exact", Reference::External => "external");
 names!(Driving, Driving::Deterministic => "deterministic", Driving::Sampled => "sampled");
 names!(ActionKind, ActionKind::Continuous => "continuous", ActionKind::Discrete => "discrete");
@@ -175,13 +180,13 @@ impl LogMeta {
             },
             action: named("action")?
                 .parse()
-                .map_err(|r| ("action".to_string(), r))?,
+                .map_err(|r| ("action".to_string(), expected_one_of(r)))?,
             reference: named("reference")?
                 .parse()
-                .map_err(|r| ("reference".to_string(), r))?,
+                .map_err(|r| ("reference".to_string(), expected_one_of(r)))?,
             driving: named("actions")?
                 .parse()
-                .map_err(|r| ("actions".to_string(), r))?,
+                .map_err(|r| ("actions".to_string(), expected_one_of(r)))?,
             dt,
             writer: get("writer")?.clone(),
             source: get("source")?.clone(),

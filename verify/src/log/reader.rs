@@ -168,7 +168,7 @@ fn decode(
         Encoding::Json => step::decode_json(data),
         Encoding::Binary => step::decode_binary(data),
     }
-    .map_err(|e| e.0)?;
+    .map_err(|e| e.to_string())?;
     s.log_time = log_time;
     let meta = meta.ok_or("comes before the gpo metadata record")?;
     let check = |name: &str, got: usize, want: usize| {

@@ -21,7 +21,7 @@ use serde::Deserialize;
 
 use super::container::{scan, ReadOptions};
 use super::error::LogError;
-use super::step::Step;
+use super::step::{DecodeError, Step};
 
 /// A ROS 2 message type this reader decodes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -58,14 +58,16 @@ pub enum JointField {
 }
 
 impl std::str::FromStr for JointField {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = crate::UnknownName;
+    fn from_str(s: &str) -> Result<Self, crate::UnknownName> {
         match s {
             "position" => Ok(JointField::Position),
             "velocity" => Ok(JointField::Velocity),
             "effort" => Ok(JointField::Effort),
-            o => Err(format!(
-                "{o:?} is not a JointState field (position, velocity, effort)"
+            o => Err(crate::UnknownName::new(
+                "a JointState field",
+                o,
+                &["position", "velocity", "effort"],
             )),
         }
     }
@@ -121,28 +123,23 @@ struct JointState {
     effort: Vec<f64>,
 }
 
-fn cdr<'de, T: Deserialize<'de>>(data: &'de [u8]) -> Result<T, String> {
-    let (head, body) = data.split_at_checked(4).ok_or_else(|| {
-        format!(
-            "{} bytes: too short for the CDR encapsulation header",
-            data.len()
-        )
-    })?;
+fn cdr<'de, T: Deserialize<'de>>(data: &'de [u8]) -> Result<T, DecodeError> {
+    let (head, body) = data
+        .split_at_checked(4)
+        .ok_or(DecodeError::CdrHeader { len: data.len() })?;
     let (value, _) = match (head[0], head[1]) {
         (0, 1) => cdr_encoding::from_bytes::<T, LittleEndian>(body),
         (0, 0) => cdr_encoding::from_bytes::<T, BigEndian>(body),
-        (a, b) => {
-            return Err(format!(
-                "encapsulation {a:02x} {b:02x} is not plain CDR (00 00 or 00 01)"
-            ))
-        }
+        (a, b) => return Err(DecodeError::CdrEncapsulation { bytes: [a, b] }),
     }
-    .map_err(|e| format!("CDR: {e}"))?;
+    .map_err(|e| DecodeError::Cdr {
+        message: e.to_string(),
+    })?;
     Ok(value)
 }
 
 /// Decodes one CDR message of type `ty` into the selected values.
-pub fn decode(ty: Ros2Type, data: &[u8], fields: &[JointField]) -> Result<Vec<f32>, String> {
+pub fn decode(ty: Ros2Type, data: &[u8], fields: &[JointField]) -> Result<Vec<f32>, DecodeError> {
     match ty {
         Ros2Type::Float32MultiArray => Ok(cdr::<Float32MultiArray>(data)?.data),
         Ros2Type::JointState => {
@@ -356,14 +353,16 @@ mod tests {
     fn bad_payloads_are_errors() {
         let mut v = multi_array(false);
         v[1] = 3;
-        assert!(decode(Ros2Type::Float32MultiArray, &v, &[])
-            .unwrap_err()
-            .contains("encapsulation"));
+        assert_eq!(
+            decode(Ros2Type::Float32MultiArray, &v, &[]),
+            Err(DecodeError::CdrEncapsulation { bytes: [0, 3] })
+        );
         let v = multi_array(false);
         assert!(decode(Ros2Type::Float32MultiArray, &v[..v.len() - 2], &[]).is_err());
-        assert!(decode(Ros2Type::JointState, &v[..3], &[JointField::Effort])
-            .unwrap_err()
-            .contains("too short"));
+        assert_eq!(
+            decode(Ros2Type::JointState, &v[..3], &[JointField::Effort]),
+            Err(DecodeError::CdrHeader { len: 3 })
+        );
     }
 
     proptest! {

@@ -94,10 +94,63 @@ pub(crate) fn first_non_finite(step: &Step) -> Option<(String, f64)> {
         .map(|r| ("reward".to_string(), r))
 }
 
-/// Why a message body did not decode (the reader adds file and message index).
+/// Why a message body did not decode or encode (the reader adds file and message index).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{0}")]
-pub struct DecodeError(pub String);
+pub enum DecodeError {
+    /// The JSON body does not parse as a step.
+    #[error("{field}: {message}")]
+    Json {
+        /// Path of the field where parsing stopped (`.` for the document).
+        field: String,
+        /// serde's description.
+        message: String,
+    },
+    /// The binary body ends inside a field.
+    #[error("body ends inside {field}")]
+    Truncated {
+        /// The field being read.
+        field: &'static str,
+    },
+    /// The binary body's flags byte sets bits the format does not define
+    /// (or `done` without `done present`).
+    #[error("flags is {flags:#04x}, which has undefined bits")]
+    Flags {
+        /// The byte found.
+        flags: u8,
+    },
+    /// Bytes follow the last field of a binary body.
+    #[error("{count} bytes after the last field")]
+    Trailing {
+        /// How many.
+        count: usize,
+    },
+    /// A CDR message (ROS 2) is shorter than its 4-byte encapsulation header.
+    #[error("{len} bytes: too short for the CDR encapsulation header")]
+    CdrHeader {
+        /// The message's length.
+        len: usize,
+    },
+    /// A CDR message's encapsulation is not plain CDR.
+    #[error("encapsulation {:02x} {:02x} is not plain CDR (00 00 or 00 01)", bytes[0], bytes[1])]
+    CdrEncapsulation {
+        /// The first two header bytes.
+        bytes: [u8; 2],
+    },
+    /// A CDR body does not decode as the message type.
+    #[error("CDR: {message}")]
+    Cdr {
+        /// The decoder's description.
+        message: String,
+    },
+    /// An array is too long for the binary encoding.
+    #[error("{field} has {len} entries, at most 65535 fit")]
+    TooLong {
+        /// The array.
+        field: String,
+        /// Its length.
+        len: usize,
+    },
+}
 
 /// The JSON body.
 pub fn encode_json(step: &Step) -> Vec<u8> {
@@ -108,9 +161,14 @@ pub fn encode_json(step: &Step) -> Vec<u8> {
 /// Parses a JSON body.
 pub fn decode_json(data: &[u8]) -> Result<Step, DecodeError> {
     let mut de = serde_json::Deserializer::from_slice(data);
-    let step: Step = serde_path_to_error::deserialize(&mut de)
-        .map_err(|e| DecodeError(format!("{}: {}", e.path(), e.inner())))?;
-    de.end().map_err(|e| DecodeError(e.to_string()))?;
+    let step: Step = serde_path_to_error::deserialize(&mut de).map_err(|e| DecodeError::Json {
+        field: e.path().to_string(),
+        message: e.inner().to_string(),
+    })?;
+    de.end().map_err(|e| DecodeError::Json {
+        field: ".".into(),
+        message: e.to_string(),
+    })?;
     Ok(step)
 }
 
@@ -123,8 +181,10 @@ const F_APPLIED: u8 = 16;
 /// The binary body. Arrays longer than `u16::MAX` are an error.
 pub fn encode_binary(step: &Step) -> Result<Vec<u8>, DecodeError> {
     let len16 = |name: &str, v: &[f32]| {
-        u16::try_from(v.len())
-            .map_err(|_| DecodeError(format!("{name} has {} entries, at most 65535 fit", v.len())))
+        u16::try_from(v.len()).map_err(|_| DecodeError::TooLong {
+            field: name.to_owned(),
+            len: v.len(),
+        })
     };
     let mut flags = 0;
     flags |= if step.state.is_some() { F_STATE } else { 0 };
@@ -170,9 +230,9 @@ pub fn encode_binary(step: &Step) -> Result<Vec<u8>, DecodeError> {
 struct Cursor<'a>(&'a [u8]);
 
 impl Cursor<'_> {
-    fn take<const N: usize>(&mut self, what: &str) -> Result<[u8; N], DecodeError> {
+    fn take<const N: usize>(&mut self, what: &'static str) -> Result<[u8; N], DecodeError> {
         if self.0.len() < N {
-            return Err(DecodeError(format!("body ends inside {what}")));
+            return Err(DecodeError::Truncated { field: what });
         }
         let (head, rest) = self.0.split_at(N);
         self.0 = rest;
@@ -181,9 +241,9 @@ impl Cursor<'_> {
         Ok(a)
     }
 
-    fn floats(&mut self, n: usize, what: &str) -> Result<Vec<f32>, DecodeError> {
+    fn floats(&mut self, n: usize, what: &'static str) -> Result<Vec<f32>, DecodeError> {
         if self.0.len() < 4 * n {
-            return Err(DecodeError(format!("body ends inside {what}")));
+            return Err(DecodeError::Truncated { field: what });
         }
         let (head, rest) = self.0.split_at(4 * n);
         self.0 = rest;
@@ -203,9 +263,7 @@ pub fn decode_binary(data: &[u8]) -> Result<Step, DecodeError> {
     if flags & !(F_STATE | F_REWARD | F_DONE_PRESENT | F_DONE | F_APPLIED) != 0
         || (flags & F_DONE != 0 && flags & F_DONE_PRESENT == 0)
     {
-        return Err(DecodeError(format!(
-            "flags is {flags:#04x}, which has undefined bits"
-        )));
+        return Err(DecodeError::Flags { flags });
     }
     let obs_len = usize::from(u16::from_le_bytes(c.take("obs_len")?));
     let action_len = usize::from(u16::from_le_bytes(c.take("action_len")?));
@@ -229,10 +287,7 @@ pub fn decode_binary(data: &[u8]) -> Result<Step, DecodeError> {
         None
     };
     if !c.0.is_empty() {
-        return Err(DecodeError(format!(
-            "{} bytes after the last field",
-            c.0.len()
-        )));
+        return Err(DecodeError::Trailing { count: c.0.len() });
     }
     Ok(Step {
         log_time: 0,
@@ -303,11 +358,14 @@ mod tests {
     fn json_rejects_unknown_and_missing_fields() {
         let e =
             decode_json(br#"{"episode":0,"step":0,"obs":[],"action":[],"extra":1}"#).unwrap_err();
-        assert!(e.0.contains("extra"), "{e}");
+        assert!(e.to_string().contains("extra"), "{e}");
         let e = decode_json(br#"{"episode":0,"step":0,"obs":[1]}"#).unwrap_err();
-        assert!(e.0.contains("action"), "{e}");
+        assert!(e.to_string().contains("action"), "{e}");
         let e = decode_json(br#"{"episode":0,"step":0,"obs":[1,"x"],"action":[]}"#).unwrap_err();
-        assert!(e.0.contains("obs[1]"), "{e}");
+        assert!(
+            matches!(&e, DecodeError::Json { field, .. } if field == "obs[1]"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -326,11 +384,11 @@ mod tests {
         let s = step(vec![1.0], vec![2.0], Some(0.5));
         let mut b = encode_binary(&s).unwrap();
         b.push(0);
-        assert!(decode_binary(&b)
-            .unwrap_err()
-            .0
-            .contains("after the last field"));
+        assert_eq!(decode_binary(&b), Err(DecodeError::Trailing { count: 1 }));
         b.truncate(b.len() - 3);
-        assert!(decode_binary(&b).unwrap_err().0.contains("reward"));
+        assert_eq!(
+            decode_binary(&b),
+            Err(DecodeError::Truncated { field: "reward" })
+        );
     }
 }

@@ -174,9 +174,8 @@ impl LogWriter {
                 }
                 step::encode_json(s)
             }
-            Encoding::Binary => {
-                step::encode_binary(s).map_err(|e| LogError::format(&self.path, at("body"), e.0))?
-            }
+            Encoding::Binary => step::encode_binary(s)
+                .map_err(|e| LogError::format(&self.path, at("body"), e.to_string()))?,
         };
         let header = MessageHeader {
             channel_id: self.channel,

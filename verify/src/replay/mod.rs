@@ -40,6 +40,12 @@ pub enum ReplayError {
         /// Which controller.
         source_name: String,
     },
+    /// The JUnit document could not be written.
+    #[error("writing the JUnit report: {message}")]
+    Junit {
+        /// quick-junit's description.
+        message: String,
+    },
     /// Building or running the generated crate's harness failed.
     #[error("{}: {reason}", dir.display())]
     Harness {

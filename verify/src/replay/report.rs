@@ -158,7 +158,7 @@ impl Report {
 
     /// The report as a JUnit XML document: one suite, one test case, failed
     /// with the first divergence as its message.
-    pub fn to_junit(&self) -> Result<String, String> {
+    pub fn to_junit(&self) -> Result<String, super::ReplayError> {
         use quick_junit::{NonSuccessKind, Report as JReport, TestCase, TestCaseStatus, TestSuite};
         let name = format!("replay {}", self.log);
         let status = if self.passed {
@@ -181,7 +181,9 @@ impl Report {
         suite.add_test_case(case);
         let mut report = JReport::new("gpo");
         report.add_test_suite(suite);
-        report.to_string().map_err(|e| e.to_string())
+        report.to_string().map_err(|e| super::ReplayError::Junit {
+            message: e.to_string(),
+        })
     }
 
     /// One line: passed or where it failed.
