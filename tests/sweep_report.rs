@@ -62,7 +62,7 @@ fn sweep_jobs_run_and_report_merges_them() {
         "#SBATCH --array=0-5",
         "#SBATCH --partition=cpu",
         "#SBATCH --time=00:10:00",
-        "#SBATCH --signal=TERM@120",
+        "#SBATCH --signal=B:TERM@120",
     ] {
         assert!(slurm.contains(line), "{line}:\n{slurm}");
     }

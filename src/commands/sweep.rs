@@ -20,6 +20,16 @@
 //! Each job is `gpo train … --continue`, so a job that is re-run after a
 //! preemption resumes its run (SIGTERM checkpoints it) and a finished one is
 //! left alone.
+//!
+//! Signals under Slurm: `slurm.sh` `exec`s gpo, so gpo *is* the job's batch
+//! shell. `#SBATCH --signal=B:TERM@120` sends it SIGTERM 120 s before the
+//! time limit (Slurm may send it up to a minute early); `scancel --full -s TERM
+//! JOB` (or `--batch`) reaches it at any time, while `scancel -s TERM` without
+//! them signals only job steps and so never reaches gpo. A plain `scancel`,
+//! a preemption and the time limit itself send SIGTERM to every process,
+//! then SIGKILL after the cluster's `KillWait` (30 s by default): long enough
+//! for the checkpoint. `tests/slurm_sweep.rs` runs each path on a one-node
+//! cluster (`.ci/slurm-up`).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -232,8 +242,11 @@ pub fn run(args: &SweepArgs) -> Result<ExitCode> {
         format!("--output={}/logs/%A_%a.out", out.display()),
         format!("--cpus-per-task={}", s.cpus_per_task.unwrap_or(2)),
         // SIGTERM 120 s before the limit: gpo train checkpoints and exits;
-        // a requeued or re-submitted job then continues it.
-        "--signal=TERM@120".to_owned(),
+        // a requeued or re-submitted job then continues it. `B:` sends it to
+        // the batch shell, which is gpo itself (the script `exec`s it): without
+        // `B:` Slurm signals only job steps (`srun`), and gpo would see
+        // nothing until the limit's own SIGTERM, KillWait seconds before SIGKILL.
+        "--signal=B:TERM@120".to_owned(),
     ];
     if let Some(p) = &s.partition {
         sbatch.push(format!("--partition={p}"));
