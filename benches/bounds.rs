@@ -51,6 +51,8 @@ fn net(sizes: &[usize], act: &Layer, seed: u64) -> Model {
             low: vec![-1e6; a],
             high: vec![1e6; a],
         },
+        obs_names: vec![],
+        action_names: vec![],
     }
 }
 

@@ -60,6 +60,26 @@ fn continuous_pipeline_runs_every_stage_and_reports() {
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    // The task's names and limits reach the firmware crate's root.
+    let lib = std::fs::read_to_string(out.join("controller/src/lib.rs")).unwrap();
+    let weights = std::fs::read_to_string(out.join("controller/src/weights.rs")).unwrap();
+    for (file, text, line) in [
+        ("lib.rs", &lib, "pub use weights::OBS_NAMES;"),
+        ("lib.rs", &lib, "pub use weights::ACTION_NAMES;"),
+        ("lib.rs", &lib, "pub use weights::ACTION_LOW;"),
+        (
+            "weights.rs",
+            &weights,
+            "pub const OBS_NAMES: [&str; 2] = [\n    \"x (m)\",\n    \"theta (rad)\",\n];",
+        ),
+        (
+            "weights.rs",
+            &weights,
+            "pub const ACTION_NAMES: [&str; 1] = [\n    \"cart force (1 = 10 N)\",\n];",
+        ),
+    ] {
+        assert!(text.contains(line), "{file}: {line}\n{text}");
+    }
     let result = pipeline_json(&out);
     for s in [
         "train",

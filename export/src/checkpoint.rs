@@ -48,6 +48,13 @@ pub struct TaskInfo {
     pub state_dim: usize,
     /// Action space.
     pub action: ActionSpace,
+    /// What each entry of `o` is, with its unit, where the task names them
+    /// (`[obs_dim]`, or empty).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub obs_names: Vec<String>,
+    /// What each action entry drives, where the task names them (or empty).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub action_names: Vec<String>,
 }
 
 /// How the learner's observation becomes the actor network's input.

@@ -77,7 +77,8 @@ pub fn freeze(view: &CheckpointView, checkpoint_sha256: &str) -> Result<Model, M
         seed: view.seed,
         env_steps: view.env_steps,
     };
-    let model = Model::new(provenance, task.obs_dim, layers, head);
+    let model = Model::new(provenance, task.obs_dim, layers, head)
+        .with_names(task.obs_names.clone(), task.action_names.clone());
     model.validate()?;
     Ok(model)
 }
@@ -188,6 +189,8 @@ mod tests {
                     low: vec![-1.0],
                     high: vec![1.0],
                 },
+                obs_names: vec![],
+                action_names: vec![],
             },
             algo: "gpo-clip".into(),
             seed: 0,

@@ -151,6 +151,15 @@ pub struct Model {
     pub layers: Vec<Layer>,
     /// The action head.
     pub head: ActionHead,
+    /// What each observation entry is, with its unit (`x (m)`), where the
+    /// task names them: `[obs_dim]`, or empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub obs_names: Vec<String>,
+    /// What each action entry drives, with its scale, where the task names
+    /// them: one per action component (continuous) or per choice (discrete),
+    /// or empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub action_names: Vec<String>,
 }
 
 /// Shape facts of a validated model.
@@ -179,7 +188,17 @@ impl Model {
             obs_dim,
             layers,
             head,
+            obs_names: Vec::new(),
+            action_names: Vec::new(),
         }
+    }
+
+    /// This model with the task's names of its observation and action
+    /// entries (each list empty, or one name an entry).
+    pub fn with_names(mut self, obs_names: Vec<String>, action_names: Vec<String>) -> Self {
+        self.obs_names = obs_names;
+        self.action_names = action_names;
+        self
     }
 
     /// Checks every shape, every value's finiteness and the head; returns the
@@ -201,6 +220,17 @@ impl Model {
             ActionHead::CategoricalArgmax { .. } => 1,
             _ => self.head.input_dim(),
         };
+        if !self.obs_names.is_empty() {
+            check_len("obs_names", self.obs_names.len(), self.obs_dim)?;
+        }
+        if !self.action_names.is_empty() {
+            // One name per component, or per choice of a discrete head.
+            check_len(
+                "action_names",
+                self.action_names.len(),
+                self.head.input_dim(),
+            )?;
+        }
         Ok(Shape {
             layer_inputs,
             layer_outputs,

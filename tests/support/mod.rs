@@ -91,6 +91,12 @@ pub fn mlp_checkpoint() -> CheckpointView {
                 low: vec![-2.0, -0.5],
                 high: vec![2.0, 1.5],
             },
+            // Named, so the golden crate shows OBS_NAMES and ACTION_NAMES.
+            obs_names: (0..o).map(|i| format!("o{i} (m)")).collect(),
+            action_names: vec![
+                "left wheel torque (N·m)".into(),
+                "right wheel torque (N·m)".into(),
+            ],
         },
         algo: "gpo-clip".into(),
         seed: 7,
@@ -132,6 +138,8 @@ pub fn gru_checkpoint() -> CheckpointView {
             obs_dim: o,
             state_dim: s,
             action: ActionSpace::Discrete { n: 3 },
+            obs_names: vec![],
+            action_names: vec![],
         },
         algo: "gpo-penalty".into(),
         seed: 11,

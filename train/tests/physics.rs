@@ -283,3 +283,45 @@ fn variants_set_the_learner_view() {
     let sd = (d.iter().map(|v| v * v).sum::<f64>() / d.len() as f64).sqrt();
     assert!((sd - 1.0).abs() < 0.06, "noise σ {sd}");
 }
+
+/// Every rapier task names each observation entry with its unit and each
+/// action entry with its scale, in every variant, and the names travel into
+/// the checkpoint's task section (and from there into model.json).
+#[test]
+fn every_variant_names_its_observations_and_actions() {
+    for (task, _) in gpo_train::env::tasks() {
+        let Some(env) = gpo_train::env::make(&task, 1, 0, None) else {
+            continue;
+        };
+        let spec = env.spec();
+        let info = spec.task_info();
+        if !gpo_train::env::accepts_noise(&task) {
+            assert!(info.obs_names.is_empty(), "{task}");
+            continue;
+        }
+        assert_eq!(info.obs_names.len(), spec.obs_dim, "{task}");
+        let gpo_export::checkpoint::ActionSpace::Continuous { low, .. } = &spec.action else {
+            panic!("{task} is continuous");
+        };
+        assert_eq!(info.action_names.len(), low.len(), "{task}");
+    }
+    let names = |t: &str| {
+        gpo_train::env::make(t, 1, 0, None)
+            .unwrap()
+            .spec()
+            .obs_names
+            .clone()
+    };
+    assert_eq!(names("cartpole-hard"), ["x (m)", "theta (rad)"]);
+    assert_eq!(
+        names("cartpole"),
+        ["x (m)", "theta (rad)", "x_dot (m/s)", "theta_dot (rad/s)"]
+    );
+    assert_eq!(names("inverted-double-pendulum-stateless")[1], "sin_theta1");
+    let acts = gpo_train::env::make("cartpole", 1, 0, None)
+        .unwrap()
+        .spec()
+        .action_names
+        .clone();
+    assert_eq!(acts, ["cart force (1 = 10 N)"]);
+}

@@ -85,6 +85,8 @@ fn model(
         } else {
             ActionHead::GaussianMean { low, high }
         },
+        obs_names: vec![],
+        action_names: vec![],
     }
 }
 

@@ -301,6 +301,28 @@ pub(super) fn generate(
     } else {
         quote!()
     };
+    // The names live in weights.rs (which rustfmt skips: it would lay a list
+    // of short strings out several to a line), re-exported here.
+    let names = {
+        let obs_doc = " What each observation entry is, with its unit, in `obs` order.";
+        let act_doc = match &model.head {
+            ActionHead::CategoricalArgmax { .. } => " What each discrete action does, by index.",
+            _ => " What each action entry drives, and what one unit of it is.",
+        };
+        let o = (!model.obs_names.is_empty()).then(|| {
+            quote! {
+                #[doc = #obs_doc]
+                pub use weights::OBS_NAMES;
+            }
+        });
+        let a = (!model.action_names.is_empty()).then(|| {
+            quote! {
+                #[doc = #act_doc]
+                pub use weights::ACTION_NAMES;
+            }
+        });
+        quote!(#o #a)
+    };
     let controller = if fields.is_empty() {
         quote! {
             /// The frozen learner. `Controller::new()` is `const`, so it can live in a `static`.
@@ -361,6 +383,7 @@ pub(super) fn generate(
         /// Multiply-accumulates per inference.
         pub const MACS: usize = #macs;
         #limits
+        #names
 
         #controller
 
@@ -471,7 +494,7 @@ fn space_items(code: &str) -> String {
         let trimmed = line.trim_start();
         let indent = line.len() - trimmed.len();
         let starts_item = (indent == 0 || indent == 4)
-            && !trimmed.starts_with('}')
+            && !trimmed.starts_with(['}', ']', ')'])
             && !trimmed.starts_with("//!")
             && !trimmed.starts_with("#![");
         let prev_trimmed = prev.trim_start();

@@ -158,6 +158,24 @@ pub(super) fn generate(model: &Model, shape: &Shape, crate_name: &str) -> String
         vector(&mut body, high, 0);
         body.push_str(";\n");
     }
+    for (name, doc, list) in [
+        (
+            "OBS_NAMES",
+            "Observation entries, with their units",
+            &model.obs_names,
+        ),
+        ("ACTION_NAMES", "Action entries", &model.action_names),
+    ] {
+        if !list.is_empty() {
+            let _ = writeln!(body, "\n/// {doc}, `[{}]`.", list.len());
+            let _ = writeln!(body, "pub const {name}: [&str; {}] = [", list.len());
+            for n in list {
+                // `{:?}` of a str is a Rust string literal, escapes included.
+                let _ = writeln!(body, "    {n:?},");
+            }
+            body.push_str("];\n");
+        }
+    }
     uses.sort_unstable();
     uses.dedup();
     let mut out = String::new();

@@ -261,7 +261,14 @@ pub fn import(
             env_steps: 0,
         },
     };
-    let model = Model::new(provenance, obs_dim, chain.layers, head);
+    let names = |key: &str| -> Result<Vec<String>, ImportError> {
+        meta_of(key).map_or(Ok(Vec::new()), |json| {
+            serde_json::from_str(&json)
+                .map_err(|e| ctx.err(format!("metadata {key:?}"), e.to_string()))
+        })
+    };
+    let model = Model::new(provenance, obs_dim, chain.layers, head)
+        .with_names(names(meta::OBS_NAMES)?, names(meta::ACTION_NAMES)?);
     model.validate().map_err(|source| ImportError::Invalid {
         path: path.to_path_buf(),
         source,

@@ -54,6 +54,11 @@ pub mod meta {
     pub const HEAD: &str = "gpo.head";
     /// The graph output that carries the head's input.
     pub const HEAD_INPUT: &str = "gpo.head_input";
+    /// The observation entries' names, as a JSON array (written only where
+    /// the model has them).
+    pub const OBS_NAMES: &str = "gpo.obs_names";
+    /// The action entries' names, likewise.
+    pub const ACTION_NAMES: &str = "gpo.action_names";
 }
 
 /// Operators the importer understands, by what they become.

@@ -264,6 +264,16 @@ pub fn to_onnx(model: &Model) -> Result<ModelProto> {
     outputs.extend(state_outputs);
     let head_json = json(&model.head)?;
     let prov_json = json(&model.provenance)?;
+    // Names travel as metadata too, so the round trip gives the same model.json.
+    let mut names = Vec::new();
+    for (key, list) in [
+        (meta::OBS_NAMES, &model.obs_names),
+        (meta::ACTION_NAMES, &model.action_names),
+    ] {
+        if !list.is_empty() {
+            names.push((key, json(list)?));
+        }
+    }
     Ok(ModelProto {
         ir_version: IR_VERSION,
         opset_import: vec![OperatorSetIdProto {
@@ -286,6 +296,7 @@ pub fn to_onnx(model: &Model) -> Result<ModelProto> {
             (meta::HEAD_INPUT, "head_input".to_string()),
         ]
         .into_iter()
+        .chain(names)
         .map(|(k, v)| StringStringEntryProto {
             key: k.into(),
             value: v,

@@ -36,6 +36,11 @@ pub struct EnvSpec {
     /// Simulated seconds per step (logs' `log_time`); 1 for the didactic
     /// tasks, which have no physical time.
     pub dt: f64,
+    /// `name (unit)` of each entry of `o` where the task names them
+    /// (`[O]`; empty for TigerDoor and the memory tasks).
+    pub obs_names: Vec<String>,
+    /// What each action entry drives, where the task names them (or empty).
+    pub action_names: Vec<String>,
 }
 
 impl EnvSpec {
@@ -46,6 +51,8 @@ impl EnvSpec {
             obs_dim: self.obs_dim,
             state_dim: self.state_dim,
             action: self.action.clone(),
+            obs_names: self.obs_names.clone(),
+            action_names: self.action_names.clone(),
         }
     }
 }

@@ -74,6 +74,8 @@ impl TigerDoor {
                 action: ActionSpace::Discrete { n: 3 },
                 max_steps: MAX_STEPS,
                 dt: 1.0,
+                obs_names: Vec::new(),
+                action_names: Vec::new(),
             },
             Variant::Alt => EnvSpec {
                 name: "tigerdoor-alt".into(),
@@ -82,6 +84,8 @@ impl TigerDoor {
                 action: ActionSpace::Discrete { n: 2 },
                 max_steps: 1,
                 dt: 1.0,
+                obs_names: Vec::new(),
+                action_names: Vec::new(),
             },
         };
         let doors = (0..num_envs)

@@ -149,6 +149,8 @@ impl<G: Game> GameEnv<G> {
                 action: ActionSpace::Discrete { n: info.actions },
                 max_steps: info.max_steps,
                 dt: G::DT,
+                obs_names: Vec::new(),
+                action_names: Vec::new(),
             },
             level,
             slots,

@@ -35,9 +35,9 @@ pub const SUBSTEPS: usize = 4;
 const INFO: SimInfo = SimInfo {
     name: "cartpole",
     description: "balance a pole on a cart pushed by a continuous force (Gym CartPole physics)",
-    positions: &["x", "theta"],
-    velocities: &["x_dot", "theta_dot"],
-    action_dim: 1,
+    positions: &[("x", "m"), ("theta", "rad")],
+    velocities: &[("x_dot", "m/s"), ("theta_dot", "rad/s")],
+    actions: &["cart force (1 = 10 N)"],
     limit: 1.0,
     max_steps: 500,
     dt: DT,

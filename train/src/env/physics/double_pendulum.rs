@@ -41,9 +41,19 @@ const INFO: SimInfo = SimInfo {
     name: "inverted-double-pendulum",
     description:
         "keep a double pendulum upright on a cart (MuJoCo InvertedDoublePendulum, Brax layout)",
-    positions: &["x", "sin_theta1", "sin_theta2", "cos_theta1", "cos_theta2"],
-    velocities: &["x_dot", "theta1_dot", "theta2_dot"],
-    action_dim: 1,
+    positions: &[
+        ("x", "m"),
+        ("sin_theta1", ""),
+        ("sin_theta2", ""),
+        ("cos_theta1", ""),
+        ("cos_theta2", ""),
+    ],
+    velocities: &[
+        ("x_dot", "m/s"),
+        ("theta1_dot", "rad/s"),
+        ("theta2_dot", "rad/s"),
+    ],
+    actions: &["slider force (1 = 500 N)"],
     limit: 1.0,
     max_steps: 1000,
     dt: DT,

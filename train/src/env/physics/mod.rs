@@ -42,12 +42,14 @@ pub struct SimInfo {
     pub name: &'static str,
     /// One line for `gpo tasks`.
     pub description: &'static str,
-    /// Names of the position block (what every variant observes).
-    pub positions: &'static [&'static str],
-    /// Names of the velocity block (full variant and guider only).
-    pub velocities: &'static [&'static str],
-    /// Action dimension; every action entry is limited to `[-limit, limit]`.
-    pub action_dim: usize,
+    /// `(name, unit)` of the position block (what every variant observes);
+    /// the unit is empty for a pure number (a sine or cosine).
+    pub positions: &'static [(&'static str, &'static str)],
+    /// `(name, unit)` of the velocity block (full variant and guider only).
+    pub velocities: &'static [(&'static str, &'static str)],
+    /// What each action entry drives and what one unit of it is; every
+    /// action entry is limited to `[-limit, limit]`.
+    pub actions: &'static [&'static str],
     /// Actuator limit in action units.
     pub limit: f64,
     /// Episode length before truncation.
@@ -263,17 +265,33 @@ impl<S: Sim> PhysicsEnv<S> {
             .collect();
         let npos = info.positions.len();
         let nvel = info.velocities.len();
+        let action_dim = info.actions.len();
+        let named = |(name, unit): &(&str, &str)| {
+            if unit.is_empty() {
+                (*name).to_owned()
+            } else {
+                format!("{name} ({unit})")
+            }
+        };
+        let observed = if view.velocities { nvel } else { 0 };
         PhysicsEnv {
             spec: EnvSpec {
                 name: format!("{}{}", info.name, level.suffix()),
-                obs_dim: if view.velocities { npos + nvel } else { npos },
+                obs_dim: npos + observed,
                 state_dim: npos + nvel,
                 action: ActionSpace::Continuous {
-                    low: vec![-info.limit as f32; info.action_dim],
-                    high: vec![info.limit as f32; info.action_dim],
+                    low: vec![-info.limit as f32; action_dim],
+                    high: vec![info.limit as f32; action_dim],
                 },
                 max_steps: info.max_steps,
                 dt: info.dt,
+                obs_names: info
+                    .positions
+                    .iter()
+                    .chain(&info.velocities[..observed])
+                    .map(named)
+                    .collect(),
+                action_names: info.actions.iter().map(|a| (*a).to_owned()).collect(),
             },
             view,
             slots,

@@ -41,9 +41,18 @@ const BOX: [f64; 3] = [1.2, 0.2, 0.2];
 const INFO: SimInfo = SimInfo {
     name: "swimmer",
     description: "swim forward with three links in a viscous fluid (MuJoCo Swimmer)",
-    positions: &["angle", "q1", "q2"],
-    velocities: &["vx", "vy", "omega", "q1_dot", "q2_dot"],
-    action_dim: 2,
+    positions: &[("angle", "rad"), ("q1", "rad"), ("q2", "rad")],
+    velocities: &[
+        ("vx", "m/s"),
+        ("vy", "m/s"),
+        ("omega", "rad/s"),
+        ("q1_dot", "rad/s"),
+        ("q2_dot", "rad/s"),
+    ],
+    actions: &[
+        "joint 1 torque (1 = 150 N·m)",
+        "joint 2 torque (1 = 150 N·m)",
+    ],
     limit: 1.0,
     max_steps: 1000,
     dt: DT,
