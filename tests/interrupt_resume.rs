@@ -92,15 +92,7 @@ fn interrupted_runs_checkpoint_and_resume_bit_exactly() {
         );
         assert!(run.join("summary.json").exists());
         // Every iteration is logged once, in order, across the interruption.
-        let iterations: Vec<u64> = std::fs::read_to_string(run.join("metrics.jsonl"))
-            .unwrap()
-            .lines()
-            .map(|l| {
-                serde_json::from_str::<serde_json::Value>(l).unwrap()["iteration"]
-                    .as_u64()
-                    .unwrap()
-            })
-            .collect();
+        let iterations = support::metrics_iterations(&run.join("metrics.jsonl"));
         assert_eq!(iterations, (1..=80).collect::<Vec<_>>());
     }
 }

@@ -380,15 +380,7 @@ fn an_interrupted_pipeline_resumes_where_training_stopped() {
     let result = pipeline_json(&out);
     let steps = result["eval"]["env_steps"].as_u64().unwrap();
     assert!(steps >= 61_440, "{steps}");
-    let iterations: Vec<u64> = std::fs::read_to_string(&metrics)
-        .unwrap()
-        .lines()
-        .map(|l| {
-            serde_json::from_str::<Value>(l).unwrap()["iteration"]
-                .as_u64()
-                .unwrap()
-        })
-        .collect();
+    let iterations: Vec<u64> = support::metrics_iterations(&metrics);
     assert!(
         stopped >= 2 && iterations == (1..=iterations.len() as u64).collect::<Vec<_>>(),
         "{stopped} {iterations:?}"

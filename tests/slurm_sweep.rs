@@ -190,15 +190,7 @@ fn slurm_array_resumes_preempted_runs_bit_exactly_and_report_merges_them() {
         logs(&out, &again)
     );
     // Every iteration once, in order, across the preemption.
-    let iterations: Vec<u64> = std::fs::read_to_string(first.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            serde_json::from_str::<Value>(l).unwrap()["iteration"]
-                .as_u64()
-                .unwrap()
-        })
-        .collect();
+    let iterations = support::metrics_iterations(&first.join("metrics.jsonl"));
     assert_eq!(iterations, (1..=200).collect::<Vec<_>>());
 
     // The same job line, uninterrupted, into another directory.

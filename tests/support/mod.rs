@@ -298,3 +298,16 @@ pub fn train_small_policy(out: &Path) -> PathBuf {
     assert_eq!(code, 0, "{err}");
     out.join("checkpoint.json")
 }
+
+/// The `iteration` of every line of a run's `metrics.jsonl`, in file order.
+pub fn metrics_iterations(path: &Path) -> Vec<u64> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["iteration"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect()
+}
