@@ -1,12 +1,14 @@
 //! The interpreter: runs a [`Model`] of run-time shape through the `gpo-runtime` kernels.
 //!
-//! It calls the same scalar functions as the generated code (`dense_row`,
-//! `gru_unit`, the activations and heads) in the same order, so its actions
-//! are bit-identical to the generated controller's. It allocates its buffers
+//! It calls the same kernels as the generated code in the same order: dense
+//! layers run `gpo-runtime`'s blocked kernel on weights tiled once in
+//! [`Interpreter::new`], with a following activation fused into it as the
+//! generated code does; GRU cells run `gru_unit`. Its actions are therefore
+//! bit-identical to the generated controller's. It allocates its buffers
 //! once, in [`Interpreter::new`].
 
 use gpo_runtime::activation::{activate_slice, Activation};
-use gpo_runtime::dense::dense_slice;
+use gpo_runtime::dense::{dense_act_tiled, tile};
 use gpo_runtime::gru::{gru_step_slice, GateSlices};
 use gpo_runtime::head::{argmax_slice, gaussian_mean_value, tanh_gaussian_mean_value};
 use gpo_runtime::normalize::normalize_slice;
@@ -37,9 +39,12 @@ impl Action {
 
 #[derive(Debug, Clone)]
 enum Step {
+    /// `y = f(W x + b)`, `w` tiled (`gpo_runtime::dense::tile`), `f` the
+    /// activation layer that followed it (`Identity` if none).
     Dense {
         w: Vec<f32>,
         b: Vec<f32>,
+        f: Activation,
     },
     Activation(Activation),
     Normalize {
@@ -72,14 +77,25 @@ impl Interpreter {
     pub fn new(model: &Model) -> Result<Self, ModelError> {
         let shape = model.validate()?;
         let mut states = Vec::new();
-        let steps = model
+        let mut steps: Vec<Step> = model
             .layers
             .iter()
             .map(|layer| match layer {
-                Layer::Dense { weight, bias } => Step::Dense {
-                    w: weight.concat(),
-                    b: bias.clone(),
-                },
+                Layer::Dense { weight, bias } => {
+                    let row_major = weight.concat();
+                    let mut w = vec![0.0; row_major.len()];
+                    tile(
+                        &row_major,
+                        weight.first().map_or(0, Vec::len),
+                        bias.len(),
+                        &mut w,
+                    );
+                    Step::Dense {
+                        w,
+                        b: bias.clone(),
+                        f: Activation::Identity,
+                    }
+                }
                 Layer::Normalize {
                     mean,
                     inv_std,
@@ -107,6 +123,20 @@ impl Interpreter {
                 other => Step::Activation(other.activation().unwrap_or(Activation::Identity)),
             })
             .collect();
+        // Fuse each activation into the dense layer before it, as codegen does
+        // (the same function on the same values: the bits do not change).
+        let mut fused: Vec<Step> = Vec::with_capacity(steps.len());
+        for step in steps.drain(..) {
+            match (fused.last_mut(), step) {
+                (Some(Step::Dense { f, .. }), Step::Activation(g))
+                    if *f == Activation::Identity =>
+                {
+                    *f = g;
+                }
+                (_, step) => fused.push(step),
+            }
+        }
+        let steps = fused;
         let widest = shape
             .layer_outputs
             .iter()
@@ -179,10 +209,10 @@ impl Interpreter {
         for step in &self.steps {
             match step {
                 Step::Activation(f) => activate_slice(&mut self.cur, *f),
-                Step::Dense { w, b } => {
+                Step::Dense { w, b, f } => {
                     self.next.clear();
                     self.next.resize(b.len(), 0.0);
-                    dense_slice(w, b, &self.cur, &mut self.next);
+                    dense_act_tiled(w, b, &self.cur, &mut self.next, *f);
                     std::mem::swap(&mut self.cur, &mut self.next);
                 }
                 Step::Normalize {

@@ -204,6 +204,36 @@ pub fn dense<const I: usize, const O: usize, const N: usize>(
     dense_act(layer, x, y, Activation::Identity);
 }
 
+/// `y = f(W x + b)` on slices of run-time length, with `w` **tiled** as
+/// [`tile`] writes it: the blocked kernel of [`dense_act`] (the same blocks,
+/// the same order per output, so the same bits) for a host that interprets
+/// a model whose shape it learns at run time.
+///
+/// Does nothing unless `w.len() == x.len()·b.len()` and `y.len() == b.len()`
+/// (no panic); callers validate shapes first.
+#[inline]
+pub fn dense_act_tiled(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32], f: Activation) {
+    if w.len() != x.len() * b.len() || y.len() != b.len() {
+        return;
+    }
+    let (mut w, mut b, mut y): (&[f32], &[f32], &mut [f32]) = (w, b, y);
+    while b.len() >= LANES {
+        (w, b, y) = front::<LANES>(w, b, x, y, f);
+    }
+    if b.len() & 8 != 0 {
+        (w, b, y) = front::<8>(w, b, x, y, f);
+    }
+    if b.len() & 4 != 0 {
+        (w, b, y) = front::<4>(w, b, x, y, f);
+    }
+    if b.len() & 2 != 0 {
+        (w, b, y) = front::<2>(w, b, x, y, f);
+    }
+    if b.len() & 1 != 0 {
+        front::<1>(w, b, x, y, f);
+    }
+}
+
 /// `y = W x + b` on slices, for hosts that interpret a model whose shape is
 /// known only at run time. `w` is row-major `[y.len()][x.len()]` (not tiled:
 /// the order per output, and so every bit, is the same).
@@ -234,6 +264,39 @@ mod tests {
         let mut out = [0.0; N];
         tile(&flat, inputs, outputs, &mut out);
         out
+    }
+
+    #[test]
+    fn tiled_slice_kernel_equals_the_fixed_one_bitwise() {
+        // 37 outputs: blocks of 16, 16, 4 and 1; 5 inputs.
+        let rows: Vec<Vec<f32>> = (0..37)
+            .map(|o| {
+                (0..5)
+                    .map(|i| ((o * 7 + i * 3) % 11) as f32 * 0.37 - 1.9)
+                    .collect()
+            })
+            .collect();
+        let refs: Vec<&[f32]> = rows.iter().map(|r| r.as_slice()).collect();
+        let layer: Dense<5, 37, 185> = Dense {
+            w: tiled(&refs),
+            b: core::array::from_fn(|o| o as f32 * 0.01 - 0.2),
+        };
+        let x = [0.3, -1.25, 2.0, 0.0, -0.7];
+        for f in [
+            Activation::Identity,
+            Activation::Tanh,
+            Activation::LeakyRelu(0.1),
+        ] {
+            let mut want = [0.0; 37];
+            dense_act(&layer, &x, &mut want, f);
+            let mut got = [0.0; 37];
+            dense_act_tiled(&layer.w, &layer.b, &x, &mut got, f);
+            assert_eq!(want.map(f32::to_bits), got.map(f32::to_bits), "{f:?}");
+        }
+        // A wrong shape leaves y alone.
+        let mut y = [9.0; 37];
+        dense_act_tiled(&layer.w[1..], &layer.b, &x, &mut y, Activation::Identity);
+        assert_eq!(y, [9.0; 37]);
     }
 
     #[test]
