@@ -66,7 +66,13 @@ fn finish_meta(p: &Partial, path: &Path) -> Result<(LogMeta, Encoding), LogError
 }
 
 /// Reads as much of a log as is sound. `path` is only used in messages.
+///
+/// Records are walked in file order; each step message is decoded against
+/// the metadata in force where it stands. The decoding itself (most of the
+/// work) runs after the walk, on every core; the first problem in file
+/// order is the one reported, as a sequential read would find it.
 pub fn read_log_bytes(bytes: &[u8], path: &Path, opts: ReadOptions) -> Partial {
+    use rayon::prelude::*;
     let Scan { records, error } = scan(bytes, opts);
     let mut out = Partial {
         meta: None,
@@ -76,9 +82,13 @@ pub fn read_log_bytes(bytes: &[u8], path: &Path, opts: ReadOptions) -> Partial {
     };
     let mut step_channel: Option<(u16, Encoding)> = None;
     let mut schemas: BTreeMap<u16, (String, String)> = BTreeMap::new();
-    let mut index = 0usize;
+    // Every metadata record read so far; a message names the one in force.
+    let mut metas: Vec<LogMeta> = Vec::new();
+    // (bytes, encoding, log time, metadata in force): one per step message.
+    let mut messages: Vec<(&[u8], Encoding, u64, Option<usize>)> = Vec::new();
     let fail = |field: String, reason: String| Some(LogError::format(path, field, reason));
-    for (_, record) in records {
+    let mut stopped = None;
+    for (_, record) in &records {
         let problem = match record {
             Record::Schema { header, .. } => {
                 schemas.insert(header.id, (header.name.clone(), header.encoding.clone()));
@@ -112,7 +122,7 @@ pub fn read_log_bytes(bytes: &[u8], path: &Path, opts: ReadOptions) -> Partial {
             Record::Metadata(m) if m.name == METADATA_NAME => {
                 match LogMeta::from_map(&m.metadata) {
                     Ok(meta) => {
-                        out.meta = Some(meta);
+                        metas.push(meta);
                         None
                     }
                     Err((key, reason)) => fail(format!("metadata.gpo.{key}"), reason),
@@ -120,24 +130,38 @@ pub fn read_log_bytes(bytes: &[u8], path: &Path, opts: ReadOptions) -> Partial {
             }
             Record::Message { header, data } => match step_channel {
                 Some((id, enc)) if id == header.channel_id => {
-                    let field = format!("message[{index}]");
-                    index += 1;
-                    match decode(&data, enc, header.log_time, out.meta.as_ref()) {
-                        Ok(s) => {
-                            out.steps.push(s);
-                            None
-                        }
-                        Err(r) => fail(field, r),
-                    }
+                    messages.push((data, enc, header.log_time, metas.len().checked_sub(1)));
+                    None
                 }
                 _ => None,
             },
             _ => None,
         };
         if problem.is_some() {
-            out.error = problem;
-            return out;
+            stopped = problem;
+            break;
         }
+    }
+    let decoded: Vec<Result<Step, String>> = messages
+        .par_iter()
+        .map(|&(data, enc, log_time, meta)| decode(data, enc, log_time, meta.map(|k| &metas[k])))
+        .collect();
+    out.steps.reserve(decoded.len());
+    for (index, d) in decoded.into_iter().enumerate() {
+        match d {
+            Ok(s) => out.steps.push(s),
+            Err(r) => {
+                // The metadata read before this message, as a sequential read leaves it.
+                out.meta = messages[index].3.map(|k| metas.swap_remove(k));
+                out.error = fail(format!("message[{index}]"), r);
+                return out;
+            }
+        }
+    }
+    out.meta = metas.into_iter().next_back();
+    if stopped.is_some() {
+        out.error = stopped;
+        return out;
     }
     out.error = error.map(|e| match e.kind {
         ScanErrorKind::Truncated => LogError::Truncated {

@@ -160,6 +160,11 @@ pub fn encode_json(step: &Step) -> Vec<u8> {
 
 /// Parses a JSON body.
 pub fn decode_json(data: &[u8]) -> Result<Step, DecodeError> {
+    // The plain parser first: tracking the path costs about as much as the
+    // parse itself, and is needed only to name the field of a bad body.
+    if let Ok(step) = serde_json::from_slice::<Step>(data) {
+        return Ok(step);
+    }
     let mut de = serde_json::Deserializer::from_slice(data);
     let step: Step = serde_path_to_error::deserialize(&mut de).map_err(|e| DecodeError::Json {
         field: e.path().to_string(),

@@ -79,6 +79,23 @@ pub fn episode_starts(steps: &[Step]) -> Vec<bool> {
         .collect()
 }
 
+/// `[from, to)` ranges covering `0..starts.len()`, about `n` of them of about
+/// equal length, each beginning where `starts` is set (index 0 always
+/// begins one, whatever `starts[0]` says).
+fn split_at_starts(starts: &[bool], n: usize) -> Vec<(usize, usize)> {
+    let len = starts.len();
+    let target = len.div_ceil(n.max(1)).max(1);
+    let mut parts = Vec::new();
+    let mut from = 0;
+    while from < len {
+        // The first episode start at or after `from + target`.
+        let to = (from + target..len).find(|&i| starts[i]).unwrap_or(len);
+        parts.push((from, to));
+        from = to;
+    }
+    parts
+}
+
 /// A `model.json` run through `gpo-export`'s interpreter.
 #[derive(Debug)]
 pub struct InterpreterController {
@@ -114,16 +131,32 @@ impl Controller for InterpreterController {
     fn model_sha256(&self) -> Option<String> {
         Some(self.sha256.clone())
     }
+    /// Episodes are independent (each starts from a reset state), so the
+    /// steps are cut at episode starts into one run of whole episodes per
+    /// core, each through its own copy of the interpreter; the actions are
+    /// the ones a single interpreter gives, in the same order.
     fn run(&mut self, obs: &[&[f32]], starts: &[bool]) -> Result<Vec<Vec<f32>>, ReplayError> {
-        let mut out = Vec::with_capacity(obs.len());
-        for (o, start) in obs.iter().zip(starts) {
-            if *start {
-                self.interp.reset();
+        let n = obs.len().min(starts.len());
+        let (obs, starts) = (&obs[..n], &starts[..n]);
+        let parts = split_at_starts(starts, rayon::current_num_threads());
+        let run_part = |(from, to): (usize, usize)| -> Result<Vec<Vec<f32>>, ReplayError> {
+            let mut interp = self.interp.clone();
+            let mut out = Vec::with_capacity(to - from);
+            for (o, start) in obs[from..to].iter().zip(&starts[from..to]) {
+                if *start {
+                    interp.reset();
+                }
+                let a = interp.act(o).map_err(gpo_export::ExportError::from)?;
+                out.push(a.to_vec());
             }
-            let a = self.interp.act(o).map_err(gpo_export::ExportError::from)?;
-            out.push(a.to_vec());
-        }
-        Ok(out)
+            Ok(out)
+        };
+        use rayon::prelude::*;
+        let runs: Vec<Vec<Vec<f32>>> = parts
+            .into_par_iter()
+            .map(run_part)
+            .collect::<Result<_, _>>()?;
+        Ok(runs.into_iter().flatten().collect())
     }
 }
 
@@ -149,7 +182,11 @@ pub fn replay(
     };
     // Every step, not just the first: a ROS 2 topic may change length mid-bag,
     // and the crate harness's input framing depends on it.
+    let (obs_dim, action_dim) = (ctrl.obs_dim(), ctrl.action_dim());
     for (i, s) in steps.iter().enumerate() {
+        if s.obs.len() == obs_dim && s.action.len() == action_dim {
+            continue;
+        }
         let at = |what: &str| {
             if i == 0 {
                 what.to_string()
@@ -157,8 +194,8 @@ pub fn replay(
                 format!("{what} at step {i}")
             }
         };
-        shape(&at("obs_dim"), s.obs.len(), ctrl.obs_dim())?;
-        shape(&at("action_dim"), s.action.len(), ctrl.action_dim())?;
+        shape(&at("obs_dim"), s.obs.len(), obs_dim)?;
+        shape(&at("action_dim"), s.action.len(), action_dim)?;
     }
     let obs: Vec<&[f32]> = steps.iter().map(|s| s.obs.as_slice()).collect();
     let starts = episode_starts(steps);
@@ -171,4 +208,30 @@ pub fn replay(
     r.model_sha256 = ctrl.model_sha256();
     r.log_model_sha256 = log_sha256.map(str::to_string);
     Ok(r)
+}
+
+#[cfg(test)]
+mod split_tests {
+    use super::split_at_starts;
+
+    #[test]
+    fn parts_cover_every_step_and_begin_at_episode_starts() {
+        // Episodes of 3 steps: starts at 0, 3, 6, 9.
+        let starts: Vec<bool> = (0..11).map(|i| i % 3 == 0).collect();
+        assert_eq!(split_at_starts(&starts, 2), vec![(0, 6), (6, 11)]);
+        assert_eq!(split_at_starts(&starts, 1), vec![(0, 11)]);
+        // One long episode cannot be cut.
+        let one: Vec<bool> = (0..7).map(|i| i == 0).collect();
+        assert_eq!(split_at_starts(&one, 4), vec![(0, 7)]);
+        assert!(split_at_starts(&[], 2).is_empty());
+        for n in 1..6 {
+            let parts = split_at_starts(&starts, n);
+            assert_eq!(parts.first().map(|p| p.0), Some(0));
+            assert_eq!(parts.last().map(|p| p.1), Some(11));
+            for w in parts.windows(2) {
+                assert_eq!(w[0].1, w[1].0);
+                assert!(starts[w[1].0]);
+            }
+        }
+    }
 }
