@@ -258,11 +258,15 @@ fn gradients(
             )
         }
         gx => {
-            let (p_pi, cache_pi) = agent.learner.forward(&lx, seqs.learner.as_ref());
-            match gx
-                .zip(agent.guider_parts())
-                .map(|(gx, (actor, _))| actor.forward(&gx, None))
-            {
+            // Two networks: their passes are independent, so they run on two
+            // workers (each computes what it did alone: the same bits).
+            let learner = &agent.learner;
+            let guider_net = gx.zip(agent.guider_parts().map(|(actor, _)| actor));
+            let ((p_pi, cache_pi), mu) = rayon::join(
+                || learner.forward(&lx, seqs.learner.as_ref()),
+                || guider_net.map(|(gx, actor)| actor.forward(&gx, None)),
+            );
+            match mu {
                 Some((p_mu, cache_mu)) => {
                     (p_pi, Some(p_mu), Pass::Separate(cache_pi, Some(cache_mu)))
                 }
@@ -369,16 +373,24 @@ fn gradients(
                 };
                 learner.backward(&cache, &d);
             }
-            Pass::Separate(cache_pi, cache_mu) => {
-                learner.backward(&cache_pi, &d_pi);
-                if let (Some(cache_mu), Some(d_mu)) = (cache_mu, d_mu.as_ref()) {
-                    if shared {
-                        learner.backward(&cache_mu, d_mu);
-                    } else if let Some(g) = guider_net.as_mut() {
-                        g.backward(&cache_mu, d_mu);
-                    }
+            Pass::Separate(cache_pi, cache_mu) => match (cache_mu, d_mu.as_ref()) {
+                (Some(cache_mu), Some(d_mu)) if shared => {
+                    learner.backward(&cache_pi, &d_pi);
+                    learner.backward(&cache_mu, d_mu);
                 }
-            }
+                // Two networks, two workers.
+                (Some(cache_mu), Some(d_mu)) => {
+                    rayon::join(
+                        || learner.backward(&cache_pi, &d_pi),
+                        || {
+                            if let Some(g) = guider_net.as_mut() {
+                                g.backward(&cache_mu, d_mu);
+                            }
+                        },
+                    );
+                }
+                _ => learner.backward(&cache_pi, &d_pi),
+            },
         },
     );
     st.value_loss = value_loss;
