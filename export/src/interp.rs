@@ -30,9 +30,14 @@ impl Action {
     /// The action as numbers (`[index as f32]` for a discrete action), the
     /// form logs store.
     pub fn to_vec(&self) -> Vec<f32> {
+        self.clone().into_vec()
+    }
+
+    /// [`Action::to_vec`] without a copy of a continuous action.
+    pub fn into_vec(self) -> Vec<f32> {
         match self {
-            Action::Continuous(v) => v.clone(),
-            Action::Discrete(i) => vec![*i as f32],
+            Action::Continuous(v) => v,
+            Action::Discrete(i) => vec![i as f32],
         }
     }
 }

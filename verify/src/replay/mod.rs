@@ -147,7 +147,7 @@ impl Controller for InterpreterController {
                     interp.reset();
                 }
                 let a = interp.act(o).map_err(gpo_export::ExportError::from)?;
-                out.push(a.to_vec());
+                out.push(a.into_vec());
             }
             Ok(out)
         };
