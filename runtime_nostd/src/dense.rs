@@ -234,9 +234,10 @@ pub fn dense_act_tiled(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32], f: Activa
     }
 }
 
-/// `y = W x + b` on slices, for hosts that interpret a model whose shape is
-/// known only at run time. `w` is row-major `[y.len()][x.len()]` (not tiled:
-/// the order per output, and so every bit, is the same).
+/// `y = W x + b` on slices, one output row at a time: the row-major
+/// reference form (`w` is `[y.len()][x.len()]`, not tiled; the order per
+/// output, and so every bit, is the blocked kernels'). The tests check every
+/// block width against it; the interpreter runs [`dense_act_tiled`].
 ///
 /// Extra or missing elements are ignored rather than panicking; the caller
 /// checks `w.len() == x.len() * y.len()` and `b.len() == y.len()`.

@@ -266,12 +266,8 @@ fn gradients(
                 || learner.forward(&lx, seqs.learner.as_ref()),
                 || guider_net.map(|(gx, actor)| actor.forward(&gx, None)),
             );
-            match mu {
-                Some((p_mu, cache_mu)) => {
-                    (p_pi, Some(p_mu), Pass::Separate(cache_pi, Some(cache_mu)))
-                }
-                None => (p_pi, None, Pass::Separate(cache_pi, None)),
-            }
+            let (p_mu, cache_mu) = mu.unzip();
+            (p_pi, p_mu, Pass::Separate(cache_pi, cache_mu))
         }
     };
     let guider = guider.or_else(|| {
@@ -357,7 +353,7 @@ fn gradients(
     // within each is unchanged, so results do not depend on the pool size).
     let cx = inputs.critic.select_columns(idx.iter());
     let critic = &mut agent.critic;
-    let (learner, guider_net, shared) = (&mut agent.learner, &mut agent.guider, agent.shared);
+    let (learner, guider_net) = (&mut agent.learner, &mut agent.guider);
     let (value_loss, ()) = rayon::join(
         || {
             let (v, cache_v) = critic.forward(&cx, seqs.critic.as_ref());
@@ -373,12 +369,9 @@ fn gradients(
                 };
                 learner.backward(&cache, &d);
             }
+            // A guider cache exists only for a separate guider network (a
+            // shared one runs fused): two networks, two workers.
             Pass::Separate(cache_pi, cache_mu) => match (cache_mu, d_mu.as_ref()) {
-                (Some(cache_mu), Some(d_mu)) if shared => {
-                    learner.backward(&cache_pi, &d_pi);
-                    learner.backward(&cache_mu, d_mu);
-                }
-                // Two networks, two workers.
                 (Some(cache_mu), Some(d_mu)) => {
                     rayon::join(
                         || learner.backward(&cache_pi, &d_pi),
