@@ -112,17 +112,47 @@ fn recurrent_runs_resume_bit_exactly_with_their_hidden_states() {
         let straight = run(cfg(), n + m).checkpoint();
         assert!(straight.state.memory.is_some(), "{}", algo.name());
         let path = dir.path().join(format!("{}-gru.json", algo.name()));
-        run(cfg(), n).checkpoint().save(&path).unwrap();
-        let mut resumed = Trainer::resume(Checkpoint::load(&path).unwrap(), "ckpt").unwrap();
-        for _ in 0..m {
-            resumed.step();
-        }
+        let resumed = save_then_resume(cfg(), n, m, &path);
         assert!(
             straight.to_bytes().unwrap() == resumed.checkpoint().to_bytes().unwrap(),
             "{}: resuming a recurrent run changed it",
             algo.name()
         );
     }
+}
+
+#[test]
+fn history_runs_resume_bit_exactly_with_their_windows() {
+    // The windows of every environment are checkpointed with the envs: a
+    // resumed run shows the learner the same stacked observations.
+    let dir = tempfile::tempdir().unwrap();
+    let (n, m) = (2, 3);
+    let cfg = || {
+        let mut c = config_for("cartpole-easy", Algo::GpoClip, 6, n + m);
+        c.set_learner(gpo_train::config::Learner::History, Some(3));
+        c
+    };
+    let straight = run(cfg(), n + m).checkpoint();
+    assert_eq!(straight.view.policy.history, Some(3));
+    assert_eq!(
+        straight.view.task.obs_dim, 2,
+        "the task is described per step"
+    );
+    let resumed = save_then_resume(cfg(), n, m, &dir.path().join("history.json"));
+    assert!(
+        straight.to_bytes().unwrap() == resumed.checkpoint().to_bytes().unwrap(),
+        "resuming a history run changed it"
+    );
+}
+
+/// `n` iterations of `cfg`, saved to `path`, loaded and run `m` more.
+fn save_then_resume(cfg: TrainConfig, n: u64, m: u64, path: &Path) -> Trainer {
+    run(cfg, n).checkpoint().save(path).unwrap();
+    let mut resumed = Trainer::resume(Checkpoint::load(path).unwrap(), "ckpt").unwrap();
+    for _ in 0..m {
+        resumed.step();
+    }
+    resumed
 }
 
 /// Loads `path` if it exists; a file that exists but does not load is a torn write.

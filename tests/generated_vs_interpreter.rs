@@ -12,6 +12,7 @@
 mod support;
 
 use fixture_gru::Controller as GruController;
+use fixture_history::Controller as HistoryController;
 use fixture_mlp::Controller as MlpController;
 use gpo_export::interp::{Action, Interpreter};
 use gpo_export::model::Model;
@@ -24,12 +25,14 @@ static MLP: LazyLock<Model> =
     LazyLock::new(|| Model::load(&support::golden_dir("mlp").join("model.json")).unwrap());
 static GRU: LazyLock<Model> =
     LazyLock::new(|| Model::load(&support::golden_dir("gru").join("model.json")).unwrap());
+static HISTORY: LazyLock<Model> =
+    LazyLock::new(|| Model::load(&support::golden_dir("history").join("model.json")).unwrap());
 
 fn model(name: &str) -> &'static Model {
-    if name == "mlp" {
-        &MLP
-    } else {
-        &GRU
+    match name {
+        "mlp" => &MLP,
+        "history" => &HISTORY,
+        _ => &GRU,
     }
 }
 
@@ -100,6 +103,46 @@ proptest! {
         prop_assert_eq!(Action::Discrete(ctrl.act(&seq[0])), interp.act(&seq[0]).unwrap());
     }
 
+    /// The history controller: the crate and the interpreter keep the same
+    /// window through episodes and resets, act with the same bits, and both
+    /// equal the memoryless `windowed()` model (what certification bounds)
+    /// on that window, which is the last 3 observations padded with the
+    /// episode's first.
+    #[test]
+    fn history_generated_equals_interpreter_and_the_windowed_model(
+        seq in prop::collection::vec((prop::array::uniform2(value()), prop::bool::weighted(0.15)), 1..40)
+    ) {
+        let m = model("history");
+        let k = m.history.unwrap();
+        let windowed = m.windowed();
+        let mut interp = Interpreter::new(m).unwrap();
+        let mut plain = Interpreter::new(&windowed).unwrap();
+        let mut ctrl = HistoryController::new();
+        let mut episode: Vec<[f32; 2]> = vec![];
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+        for (obs, reset) in &seq {
+            if *reset {
+                ctrl.reset();
+                interp.reset();
+                episode.clear();
+            }
+            episode.push(*obs);
+            let generated = ctrl.act(obs);
+            let Action::Continuous(interpreted) = interp.act(obs).unwrap() else { panic!("continuous head") };
+            prop_assert_eq!(bits(&generated), bits(&interpreted));
+            let want: Vec<f32> = (0..k)
+                .flat_map(|j| {
+                    let lag = k - 1 - j;
+                    episode[episode.len().saturating_sub(1 + lag)]
+                })
+                .collect();
+            prop_assert_eq!(bits(ctrl.window()), bits(&want));
+            prop_assert_eq!(bits(interp.window()), bits(&want));
+            let Action::Continuous(on_window) = plain.act(&want).unwrap() else { panic!() };
+            prop_assert_eq!(bits(&generated), bits(&on_window));
+        }
+    }
+
     #[test]
     fn non_finite_observations_give_in_range_actions(obs in prop::array::uniform8(prop_oneof![
         Just(f32::NAN), Just(f32::INFINITY), Just(f32::NEG_INFINITY), Just(f32::MAX), -1.0f32..1.0,
@@ -143,6 +186,12 @@ fn generated_constants_match_the_export_report() {
             fixture_gru::RAM_BYTES,
             fixture_gru::MACS,
         ),
+        (
+            "history",
+            fixture_history::WEIGHT_BYTES,
+            fixture_history::RAM_BYTES,
+            fixture_history::MACS,
+        ),
     ] {
         let r = gpo_export::report::ExportReport::new(model(name)).unwrap();
         assert_eq!(
@@ -163,6 +212,11 @@ fn generated_constants_match_the_export_report() {
         (low.to_vec(), high.to_vec())
     );
     assert_eq!(fixture_mlp::ACTION_LOW.len(), fixture_mlp::ACTION_DIM);
+    // The history controller's window is its stated length.
+    assert_eq!(
+        (fixture_history::HISTORY, fixture_history::INPUT_DIM),
+        (3, 3 * fixture_history::OBS_DIM)
+    );
     // Hand count for the MLP: 8·64 + 64·64 + 64·2 MACs.
     assert_eq!(fixture_mlp::MACS, 8 * 64 + 64 * 64 + 64 * 2);
 }

@@ -28,7 +28,7 @@ fn gpo_clip_with_a_gru_learner_remembers_the_card_shown_three_steps_ago() {
         "memory tasks default to a GRU learner"
     );
     let mut ff = cfg.clone();
-    ff.memory = None;
+    ff.set_learner(gpo_train::config::Learner::Mlp, None);
     ff.total_steps = 40_000;
     let gru = learner_return(cfg);
     let memoryless = learner_return(ff);

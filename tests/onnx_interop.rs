@@ -304,7 +304,8 @@ fn model_json_to_onnx_and_back_is_bit_exact() {
     {
         m.layers.insert(3, Layer::Identity);
     }
-    for name in ["mlp", "gru"] {
+    // The history golden: its graph reads the window, and metadata brings the window back.
+    for name in ["mlp", "gru", "history"] {
         models.push((
             "golden",
             Model::load(&support::golden_dir(name).join("model.json")).unwrap(),

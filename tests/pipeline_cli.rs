@@ -60,8 +60,18 @@ fn continuous_pipeline_runs_every_stage_and_reports() {
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    // The built-in run: a history learner on cart-pole without velocities,
+    // whose crate keeps the window (reset at episode starts).
+    let result = pipeline_json(&out);
+    assert_eq!(result["task"], "cartpole-stateless");
+    let model = gpo_export::model::Model::load(&out.join("controller/model.json")).unwrap();
+    assert_eq!((model.history, model.obs_dim), (Some(4), 2));
     // The task's names and limits reach the firmware crate's root.
     let lib = std::fs::read_to_string(out.join("controller/src/lib.rs")).unwrap();
+    assert!(
+        lib.contains("pub const HISTORY: usize = 4;") && lib.contains("self.window.reset();"),
+        "{lib}"
+    );
     let weights = std::fs::read_to_string(out.join("controller/src/weights.rs")).unwrap();
     for (file, text, line) in [
         ("lib.rs", &lib, "pub use weights::OBS_NAMES;"),
@@ -80,7 +90,6 @@ fn continuous_pipeline_runs_every_stage_and_reports() {
     ] {
         assert!(text.contains(line), "{file}: {line}\n{text}");
     }
-    let result = pipeline_json(&out);
     for s in [
         "train",
         "evaluate",
@@ -118,11 +127,10 @@ fn continuous_pipeline_runs_every_stage_and_reports() {
             (estimate / measured - 1.0).abs() <= 0.15,
             "export report estimates {estimate:.0} instructions per act, QEMU counted {measured:.0}"
         );
-        assert!(
-            std::fs::read_to_string(out.join("firmware/qemu-output.txt"))
-                .unwrap()
-                .contains("done")
-        );
+        // The firmware ran across an episode boundary: the window's reset is exercised.
+        let qemu = std::fs::read_to_string(out.join("firmware/qemu-output.txt")).unwrap();
+        assert!(qemu.contains("done"), "{qemu}");
+        assert!(qemu.matches("act reset").count() >= 2, "{qemu}");
     } else {
         let detail = stage(&result, "firmware")["detail"]
             .as_str()
@@ -149,6 +157,12 @@ fn continuous_pipeline_runs_every_stage_and_reports() {
         .filter(|c| c["required"] == true)
         .collect();
     assert_eq!(required.len(), 1);
+    // Certified over the window: the logged box once per slot (4 × 2 values).
+    let cert: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("certificate.json")).unwrap())
+            .unwrap();
+    let first = &cert["properties"][0]["property"]["obs_low"];
+    assert_eq!(first.as_array().map(Vec::len), Some(8), "{cert}");
     assert!(
         required[0]["status"]
             .as_str()

@@ -192,6 +192,12 @@ pub struct PolicySection {
     pub guider: Option<Actor>,
     /// Distribution head.
     pub head: HeadParams,
+    /// A history learner's window `k`: the learner's `o` is its last `k`
+    /// observations of `task.obs_dim` entries each, oldest first, padded at
+    /// an episode's start by repeating its first observation. Absent: `o`
+    /// is the current observation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history: Option<usize>,
 }
 
 /// The keys of `checkpoint.json` that export reads.
@@ -216,10 +222,16 @@ pub struct CheckpointView {
 impl PolicySection {
     /// Width of the learner network's input for `task`.
     pub fn learner_input_dim(&self, task: &TaskInfo) -> usize {
+        let o = self.observed_dim(task);
         match self.learner_input {
-            InputLayout::Direct => task.obs_dim,
-            InputLayout::Shared { .. } => task.state_dim + task.obs_dim + 1,
+            InputLayout::Direct => o,
+            InputLayout::Shared { .. } => task.state_dim + o + 1,
         }
+    }
+
+    /// Width of the learner's `o`: the observation, or a history learner's window of them.
+    pub fn observed_dim(&self, task: &TaskInfo) -> usize {
+        self.history.unwrap_or(1).saturating_mul(task.obs_dim)
     }
 
     /// Width of the learner network's output for `task`'s action space.
@@ -259,6 +271,18 @@ impl CheckpointView {
         )?;
         if let Some(n) = &p.learner.normalizer {
             n.check("policy.learner.normalizer", in_dim)?;
+        }
+        if let Some(k) = p.history {
+            if !(1..=crate::model::MAX_HISTORY).contains(&k) {
+                return Err(ModelError::InvalidValue {
+                    field: "policy.history".into(),
+                    value: k.to_string(),
+                    reason: format!(
+                        "a window must hold 1..={} observations",
+                        crate::model::MAX_HISTORY
+                    ),
+                });
+            }
         }
         if let ActionSpace::Continuous { low, high } = &self.task.action {
             check_len("task.action.high", high.len(), low.len())?;

@@ -34,15 +34,17 @@ pub fn freeze(view: &CheckpointView, checkpoint_sha256: &str) -> Result<Model, M
     view.validate()?;
     let task = &view.task;
     let policy = &view.policy;
+    // The learner's `o`: the observation, or a history learner's window of them.
+    let o = policy.observed_dim(task);
     let (constants, obs_cols): (Vec<(usize, f64)>, Vec<usize>) = match policy.learner_input {
-        InputLayout::Direct => (vec![], (0..task.obs_dim).collect()),
+        InputLayout::Direct => (vec![], (0..o).collect()),
         InputLayout::Shared {
             learner_indicator, ..
         } => {
             let s = task.state_dim;
             let mut c: Vec<(usize, f64)> = (0..s).map(|j| (j, 0.0)).collect();
-            c.push((s + task.obs_dim, f64::from(learner_indicator)));
-            (c, (s..s + task.obs_dim).collect())
+            c.push((s + o, f64::from(learner_indicator)));
+            (c, (s..s + o).collect())
         }
     };
     let mut layers = fold_input(&policy.learner, &constants, &obs_cols)?;
@@ -78,7 +80,8 @@ pub fn freeze(view: &CheckpointView, checkpoint_sha256: &str) -> Result<Model, M
         env_steps: view.env_steps,
     };
     let model = Model::new(provenance, task.obs_dim, layers, head)
-        .with_names(task.obs_names.clone(), task.action_names.clone());
+        .with_names(task.obs_names.clone(), task.action_names.clone())
+        .with_history(policy.history.unwrap_or(1));
     model.validate()?;
     Ok(model)
 }
@@ -209,6 +212,7 @@ mod tests {
                 },
                 guider: None,
                 head: HeadParams::TanhGaussian { min_scale: 0.001 },
+                history: None,
             },
         }
     }

@@ -11,6 +11,7 @@ use gpo_runtime::activation::{activate_slice, Activation};
 use gpo_runtime::dense::{dense_act_tiled, tile};
 use gpo_runtime::gru::{gru_step_slice, GateSlices};
 use gpo_runtime::head::{argmax_slice, gaussian_mean_value, tanh_gaussian_mean_value};
+use gpo_runtime::history::push_slice;
 use gpo_runtime::normalize::normalize_slice;
 
 use crate::error::ModelError;
@@ -66,10 +67,15 @@ enum Step {
     },
 }
 
-/// Runs one model, step by step, keeping recurrent state between calls.
+/// Runs one model, step by step, keeping recurrent state (and a history
+/// model's observation window) between calls.
 #[derive(Debug, Clone)]
 pub struct Interpreter {
     obs_dim: usize,
+    /// A history model's window (`[k·obs_dim]`, oldest first), empty otherwise.
+    window: Vec<f32>,
+    /// The next observation starts an episode (fills the window).
+    fresh: bool,
     steps: Vec<Step>,
     head: ActionHead,
     states: Vec<Vec<f32>>,
@@ -146,11 +152,17 @@ impl Interpreter {
             .layer_outputs
             .iter()
             .copied()
-            .chain([model.obs_dim])
+            .chain([model.input_dim()])
             .max()
             .unwrap_or(0);
         Ok(Interpreter {
             obs_dim: model.obs_dim,
+            window: if model.history.is_some() {
+                vec![0.0; model.input_dim()]
+            } else {
+                vec![]
+            },
+            fresh: true,
             steps,
             head: model.head.clone(),
             states,
@@ -169,11 +181,20 @@ impl Interpreter {
         &self.head
     }
 
-    /// Clears recurrent state (call at every episode start).
+    /// Clears recurrent state and the observation window (call at every
+    /// episode start).
     pub fn reset(&mut self) {
         for s in &mut self.states {
             s.fill(0.0);
         }
+        self.window.fill(0.0);
+        self.fresh = true;
+    }
+
+    /// A history model's window as the last `act` left it (`[k·obs_dim]`,
+    /// oldest first); empty for other models.
+    pub fn window(&self) -> &[f32] {
+        &self.window
     }
 
     /// Recurrent state, one vector per GRU layer.
@@ -210,7 +231,13 @@ impl Interpreter {
             });
         }
         self.cur.clear();
-        self.cur.extend_from_slice(obs);
+        if self.window.is_empty() {
+            self.cur.extend_from_slice(obs);
+        } else {
+            push_slice(&mut self.window, obs, self.fresh);
+            self.fresh = false;
+            self.cur.extend_from_slice(&self.window);
+        }
         for step in &self.steps {
             match step {
                 Step::Activation(f) => activate_slice(&mut self.cur, *f),

@@ -160,6 +160,34 @@ pub struct Model {
     /// or empty.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub action_names: Vec<String>,
+    /// A history controller's window `k`: `layers` read the last `k` raw
+    /// observations stacked oldest first, `[o_{t−k+1}; …; o_t]`
+    /// (`k·obs_dim` values); at an episode's start (after a reset) every
+    /// slot holds the first observation. Absent: `layers` read the current
+    /// observation. (A reader that predates this key refuses such a model
+    /// rather than run it on one observation.)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history: Option<usize>,
+}
+
+/// Longest history window a model may declare.
+pub const MAX_HISTORY: usize = 64;
+
+/// The names of a window of `k` observations named `names`, oldest slot
+/// first: `x (m) [t−2]`, …, `x (m) [t]` (empty if `names` is).
+pub fn window_names(names: &[String], k: usize) -> Vec<String> {
+    (0..k)
+        .flat_map(|j| {
+            let lag = k - 1 - j;
+            names.iter().map(move |n| {
+                if lag == 0 {
+                    format!("{n} [t]")
+                } else {
+                    format!("{n} [t−{lag}]")
+                }
+            })
+        })
+        .collect()
 }
 
 /// Shape facts of a validated model.
@@ -190,7 +218,41 @@ impl Model {
             head,
             obs_names: Vec::new(),
             action_names: Vec::new(),
+            history: None,
         }
+    }
+
+    /// This model reading a window of the last `k` observations (`k > 1`),
+    /// or the current one (`k ≤ 1`).
+    pub fn with_history(mut self, k: usize) -> Self {
+        self.history = (k > 1).then_some(k);
+        self
+    }
+
+    /// Observations in the window the layers read (1 without history).
+    pub fn window(&self) -> usize {
+        self.history.unwrap_or(1)
+    }
+
+    /// A history model as a memoryless one over its window: `obs_dim`
+    /// becomes `k·obs_dim`, the names are per slot (`x (m) [t−1]`), and
+    /// acting on a window `w` gives the action the history model takes when
+    /// its window holds `w`. Verification certifies this model over the
+    /// stacked box. A model without history is returned as it is.
+    pub fn windowed(&self) -> Model {
+        let Some(k) = self.history else {
+            return self.clone();
+        };
+        let mut m = self.clone();
+        m.history = None;
+        m.obs_dim = self.input_dim();
+        m.obs_names = window_names(&self.obs_names, k);
+        m
+    }
+
+    /// Width of the first layer's input: `window() · obs_dim`.
+    pub fn input_dim(&self) -> usize {
+        self.window().saturating_mul(self.obs_dim)
     }
 
     /// This model with the task's names of its observation and action
@@ -204,15 +266,27 @@ impl Model {
     /// Checks every shape, every value's finiteness and the head; returns the
     /// shape facts that the interpreter and codegen use.
     pub fn validate(&self) -> Result<Shape, ModelError> {
-        let layer_outputs = layer_outputs("layers", &self.layers, self.obs_dim)?;
+        if let Some(k) = self.history {
+            if !(2..=MAX_HISTORY).contains(&k) {
+                return Err(ModelError::InvalidValue {
+                    field: "history".into(),
+                    value: k.to_string(),
+                    reason: format!(
+                        "a window holds 2..={MAX_HISTORY} observations (leave it out for one)"
+                    ),
+                });
+            }
+        }
+        let input = self.input_dim();
+        let layer_outputs = layer_outputs("layers", &self.layers, input)?;
         self.head.check("head")?;
-        let out = layer_outputs.last().copied().unwrap_or(self.obs_dim);
+        let out = layer_outputs.last().copied().unwrap_or(input);
         check_len(
             "layers (output of the last layer)",
             out,
             self.head.input_dim(),
         )?;
-        let layer_inputs = std::iter::once(self.obs_dim)
+        let layer_inputs = std::iter::once(input)
             .chain(layer_outputs.iter().copied())
             .take(self.layers.len())
             .collect();

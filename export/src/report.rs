@@ -95,12 +95,20 @@ impl ExportReport {
             .filter(|(l, _)| matches!(l, Layer::Dense { .. } | Layer::Normalize { .. }))
             .map(|(_, r)| r.in_dim + r.out_dim)
             .max()
-            .unwrap_or(model.obs_dim);
+            .unwrap_or(model.input_dim());
+        // Recurrent state, and a history model's window (its values and the
+        // `fresh` flag, padded to a word).
+        let window_bytes = if model.history.is_some() {
+            4 * model.input_dim() + 4
+        } else {
+            0
+        };
         let state_bytes = 4 * model
             .layers
             .iter()
             .filter_map(Layer::gru_hidden)
-            .sum::<usize>();
+            .sum::<usize>()
+            + window_bytes;
         Ok(ExportReport {
             macs: layers.iter().map(|l| l.macs).sum(),
             layers,

@@ -49,6 +49,7 @@ pub mod arm_asm;
 pub mod dense;
 pub mod gru;
 pub mod head;
+pub mod history;
 pub mod normalize;
 pub mod policy;
 

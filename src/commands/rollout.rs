@@ -22,7 +22,6 @@ use gpo_export::freeze;
 use gpo_export::interp::{Action, Interpreter};
 use gpo_train::algo::Role;
 use gpo_train::checkpoint::Checkpoint;
-use gpo_train::env;
 use gpo_verify::log::{
     ActionKind, Compression, Driving, Encoding, LogMeta, LogWriter, Reference, Step, WriterOptions,
 };
@@ -132,7 +131,9 @@ pub(crate) fn record(args: &RolloutArgs) -> Result<Recorded> {
         )
     })?;
     let task = ckpt.config.task_ref();
-    let mut sim = env::make(task.name, 1, args.seed, task.noise).with_context(|| {
+    // A history learner's env shows the trainer's network the window; the
+    // log and the frozen controller get the newest observation of it.
+    let mut sim = task.make(1, args.seed).with_context(|| {
         format!(
             "{}: task {:?} is not known to this build",
             args.checkpoint.display(),
@@ -140,6 +141,7 @@ pub(crate) fn record(args: &RolloutArgs) -> Result<Recorded> {
         )
     })?;
     let spec = sim.spec().clone();
+    let raw_obs_dim = sim.task_info().obs_dim;
     let agent = &ckpt.state.agent;
     let discrete = matches!(
         spec.action,
@@ -149,7 +151,7 @@ pub(crate) fn record(args: &RolloutArgs) -> Result<Recorded> {
         model_sha256: sha,
         task: spec.name.clone(),
         seed: args.seed,
-        obs_dim: spec.obs_dim,
+        obs_dim: raw_obs_dim,
         action_dim: if discrete { 1 } else { agent.dist.action_dim() },
         state_dim: (!args.no_state).then_some(spec.state_dim),
         action: if discrete {
@@ -202,7 +204,8 @@ pub(crate) fn record(args: &RolloutArgs) -> Result<Recorded> {
         let mut ret = 0.0;
         for t in 0.. {
             let (o, s) = sim.observe();
-            let obs: Vec<f32> = o.column(0).iter().map(|x| *x as f32).collect();
+            let newest = o.nrows() - raw_obs_dim;
+            let obs: Vec<f32> = o.column(0).iter().skip(newest).map(|x| *x as f32).collect();
             let frozen = interp.act(&obs)?;
             // The trainer's network runs only when its output is used.
             let p = (args.sample || args.policy == PolicyArg::Trainer)

@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use gpo_report::plot::{self, Series};
 use gpo_train::algo::{Algo, Role};
 use gpo_train::checkpoint::Checkpoint;
-use gpo_train::config::{TrainConfig, DEFAULT_ALGO, DEFAULT_TASK};
+use gpo_train::config::{Learner, TrainConfig, DEFAULT_ALGO, DEFAULT_TASK};
 use gpo_train::env;
 use gpo_train::eval::evaluate;
 use gpo_train::trainer::Trainer;
@@ -40,6 +40,14 @@ pub struct TrainArgs {
     /// (simulated tasks; e.g. `--task cartpole-stateless --noise 0.5`).
     #[arg(long, value_name = "SIGMA")]
     noise: Option<f64>,
+    /// The learner's network, replacing the config's `learner`: mlp (the
+    /// current observation), gru (recurrent, sized by `memory`), or history
+    /// (a feed-forward network on the last `--history` observations).
+    #[arg(long, value_enum, conflicts_with = "resume")]
+    learner: Option<LearnerArg>,
+    /// Window of a history learner [default: the config's `history`, else 4].
+    #[arg(long, value_name = "K", conflicts_with = "resume")]
+    history: Option<usize>,
     /// TOML file of hyperparameters (`gpo config --print-default` writes one; unknown keys are errors).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
@@ -114,6 +122,27 @@ fn write_curves(out: &Path, metrics: &[Point], title: &str) -> Result<()> {
 /// A new run's configuration from the command line (task, algorithm, config
 /// file, overrides); `fallback` is the `(task, algo)` when neither the
 /// command line nor the file names them.
+/// `--learner`: what the learner network is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum LearnerArg {
+    /// Feed-forward on the current observation.
+    Mlp,
+    /// Recurrent (encoder → GRU → head).
+    Gru,
+    /// Feed-forward on a window of the last observations.
+    History,
+}
+
+impl From<LearnerArg> for Learner {
+    fn from(a: LearnerArg) -> Self {
+        match a {
+            LearnerArg::Mlp => Learner::Mlp,
+            LearnerArg::Gru => Learner::Gru,
+            LearnerArg::History => Learner::History,
+        }
+    }
+}
+
 pub(crate) struct NewRun<'a> {
     pub task: Option<&'a str>,
     pub algo: Option<&'a str>,
@@ -121,8 +150,12 @@ pub(crate) struct NewRun<'a> {
     pub seed: Option<u64>,
     pub steps: Option<u64>,
     pub noise: Option<f64>,
+    pub learner: Option<LearnerArg>,
+    pub history: Option<usize>,
     pub teacher: Option<&'a Path>,
     pub fallback: (&'a str, Algo),
+    /// A configuration document used when `config` is `None`: `(text, name)`.
+    pub builtin: Option<(&'a str, &'a str)>,
 }
 
 impl NewRun<'_> {
@@ -134,7 +167,7 @@ impl NewRun<'_> {
             .map(|p| std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display())))
             .transpose()?;
         let path = self.config.map(|p| p.display().to_string());
-        let file = text.as_deref().zip(path.as_deref());
+        let file = text.as_deref().zip(path.as_deref()).or(self.builtin);
         let mut cfg = TrainConfig::resolve_or(file, self.task, algo, self.fallback)?;
         if let Some(seed) = self.seed {
             cfg.seed = seed;
@@ -144,6 +177,15 @@ impl NewRun<'_> {
         }
         if self.noise.is_some() {
             cfg.noise = self.noise;
+        }
+        match (self.learner, self.history) {
+            (Some(l), k) => cfg.set_learner(l.into(), k),
+            (None, Some(k)) if cfg.learner_kind() == Learner::History => cfg.history = Some(k),
+            (None, Some(k)) => bail!(
+                "--history {k}: the learner is {:?}; a window needs --learner history",
+                cfg.learner_kind().name()
+            ),
+            (None, None) => {}
         }
         if let Some(t) = self.teacher {
             cfg.teacher = Some(t.to_path_buf());
@@ -403,8 +445,11 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         seed: args.seed,
         steps: args.steps,
         noise: args.noise,
+        learner: args.learner,
+        history: args.history,
         teacher: args.teacher.as_deref(),
         fallback: (DEFAULT_TASK, DEFAULT_ALGO),
+        builtin: None,
     };
     let (mut trainer, dir, fresh) = match (&args.resume, &args.out) {
         (Some(dir), _) => (resume_trainer(dir, args.steps)?, dir.clone(), false),

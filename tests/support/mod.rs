@@ -121,6 +121,7 @@ pub fn mlp_checkpoint() -> CheckpointView {
             },
             guider: None,
             head: HeadParams::TanhGaussian { min_scale: 0.001 },
+            history: None,
         },
     }
 }
@@ -170,13 +171,61 @@ pub fn gru_checkpoint() -> CheckpointView {
                 },
             }),
             head: HeadParams::Categorical,
+            history: None,
+        },
+    }
+}
+
+/// Fixture (c): a history learner, separate networks: the learner reads
+/// the last 3 observations `o (2)` stacked oldest first (`[6]`), a
+/// clip-free normaliser (folded), 6→16 relu → 16→2 (`loc`, `raw_scale` of 1 action).
+pub fn history_checkpoint() -> CheckpointView {
+    let mut rng = ChaCha8Rng::seed_from_u64(0x6770_6f03);
+    let (s, o, k) = (4, 2, 3);
+    CheckpointView {
+        format: "gpo-checkpoint".into(),
+        version: 1,
+        task: TaskInfo {
+            name: "fixture-history".into(),
+            obs_dim: o,
+            state_dim: s,
+            action: ActionSpace::Continuous {
+                low: vec![-1.0],
+                high: vec![1.0],
+            },
+            obs_names: vec!["x (m)".into(), "theta (rad)".into()],
+            action_names: vec!["cart force (1 = 10 N)".into()],
+        },
+        algo: "gpo-clip".into(),
+        seed: 13,
+        env_steps: 0,
+        policy: PolicySection {
+            learner_input: InputLayout::Direct,
+            learner: Actor {
+                normalizer: Some(normalizer(&mut rng, k * o, None)),
+                network: Network {
+                    input_dim: k * o,
+                    layers: vec![
+                        dense(&mut rng, k * o, 16),
+                        Layer::Relu,
+                        dense(&mut rng, 16, 2),
+                    ],
+                },
+            },
+            guider: None,
+            head: HeadParams::TanhGaussian { min_scale: 0.001 },
+            history: Some(k),
         },
     }
 }
 
 /// The fixtures: (name, checkpoint).
 pub fn fixtures() -> Vec<(&'static str, CheckpointView)> {
-    vec![("mlp", mlp_checkpoint()), ("gru", gru_checkpoint())]
+    vec![
+        ("mlp", mlp_checkpoint()),
+        ("gru", gru_checkpoint()),
+        ("history", history_checkpoint()),
+    ]
 }
 
 /// The checkpoint file bytes of a fixture, with a note on how it was made.

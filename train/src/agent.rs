@@ -548,6 +548,8 @@ impl Agent {
                 .zip(self.guider_norm.as_ref())
                 .map(|(g, n)| export(g, n)),
             head,
+            // The trainer sets a history learner's window (`Trainer::policy_section`).
+            history: None,
         }
     }
 }

@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::agent::Agent;
 use crate::algo::Role;
-use crate::env::{self, TaskRef};
+use crate::env::TaskRef;
 
 /// Mean and standard deviation of episode returns.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -66,7 +66,7 @@ pub fn evaluate_with(
     }
     // A stream apart from training's: evaluation never perturbs a run.
     let env_seed = seed ^ 0x6576_616c_5eed_0001;
-    let mut env = env::make(task.name, episodes, env_seed, task.noise)?;
+    let mut env = task.make(episodes, env_seed)?;
     let mut rng = ChaCha8Rng::seed_from_u64(env_seed);
     let spec = env.spec().clone();
     let mut returns = vec![0.0; episodes];

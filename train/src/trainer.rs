@@ -120,10 +120,12 @@ enum TeacherSource {
 }
 
 fn make_env(cfg: &TrainConfig) -> Result<Box<dyn VecEnv>> {
-    env::make(&cfg.task, cfg.num_envs, cfg.seed, cfg.noise).ok_or_else(|| TrainError::UnknownTask {
-        name: cfg.task.clone(),
-        suggestion: env::suggest(&cfg.task),
-    })
+    cfg.task_ref()
+        .make(cfg.num_envs, cfg.seed)
+        .ok_or_else(|| TrainError::UnknownTask {
+            name: cfg.task.clone(),
+            suggestion: env::suggest(&cfg.task),
+        })
 }
 
 impl Trainer {
@@ -213,13 +215,13 @@ impl Trainer {
                 message: format!("state.memory does not hold {n} environments' states"),
             });
         }
-        if spec.task_info() != ckpt.view.task {
+        if env.task_info() != ckpt.view.task {
             return Err(TrainError::Checkpoint {
                 path: path.to_owned(),
                 message: format!(
                     "task {:?} does not match this build's {:?}",
                     ckpt.view.task,
-                    spec.task_info()
+                    env.task_info()
                 ),
             });
         }
@@ -342,17 +344,26 @@ impl Trainer {
         }
     }
 
+    /// The checkpoint's policy section: the agent's, with the learner's
+    /// observation window.
+    pub fn policy_section(&self) -> gpo_export::checkpoint::PolicySection {
+        let mut p = self.agent.policy_section();
+        let k = self.cfg.history_len();
+        p.history = (k > 1).then_some(k);
+        p
+    }
+
     /// The checkpoint of the current state.
     pub fn checkpoint(&self) -> Checkpoint {
         Checkpoint {
             view: CheckpointView {
                 format: CHECKPOINT_FORMAT.into(),
                 version: CHECKPOINT_VERSION,
-                task: self.spec.task_info(),
+                task: self.env.task_info(),
                 algo: self.cfg.algo.name().into(),
                 seed: self.cfg.seed,
                 env_steps: self.env_steps(),
-                policy: self.agent.policy_section(),
+                policy: self.policy_section(),
             },
             config: self.cfg.clone(),
             state: TrainState {

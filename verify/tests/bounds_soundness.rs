@@ -87,6 +87,7 @@ fn model(
         },
         obs_names: vec![],
         action_names: vec![],
+        history: None,
     }
 }
 

@@ -50,6 +50,8 @@ enum Value {
     Local(proc_macro2::Ident),
     /// A recurrent state field `self.h{i}`.
     State(proc_macro2::Ident),
+    /// A history controller's observation window, `self.window.values`.
+    Window,
 }
 
 impl Value {
@@ -58,6 +60,7 @@ impl Value {
             Value::Obs => quote!(obs),
             Value::Local(x) => quote!(&#x),
             Value::State(h) => quote!(&self.#h),
+            Value::Window => quote!(&self.window.values),
         }
     }
 }
@@ -78,6 +81,17 @@ pub(super) fn generate(
     let (mut uses_dense, mut uses_dense_act, mut uses_norm, mut uses_gru, mut uses_act) =
         (false, false, false, false, false);
     let mut cur = Value::Obs;
+    if let Some(k) = model.history {
+        let kn = usize_lit(model.input_dim());
+        let doc = format!(
+            " The last {k} observations, oldest first (`[HISTORY · OBS_DIM]`); the first `act` after `new` or `reset` fills every slot."
+        );
+        fields.push(quote!(#[doc = #doc] window: Window<#kn>));
+        inits.push(quote!(window: Window::new()));
+        resets.push(quote!(self.window.reset();));
+        body.push(quote!(self.window.push(obs);));
+        cur = Value::Window;
+    }
     let mut fused_next = false;
     for (i, layer) in model.layers.iter().enumerate() {
         if std::mem::take(&mut fused_next) {
@@ -155,6 +169,11 @@ pub(super) fn generate(
                         body.push(quote!(let mut #x = self.#h;));
                         x
                     }
+                    Value::Window => {
+                        let x = format_ident!("x{}", i);
+                        body.push(quote!(let mut #x = self.window.values;));
+                        x
+                    }
                 };
                 body.push(quote!(activate(&mut #x, #f);));
                 cur = Value::Local(x);
@@ -217,6 +236,11 @@ pub(super) fn generate(
         ));
     }
     uses.push(head_use);
+    if model.history.is_some() {
+        uses.push(quote!(
+            use gpo_runtime::history::Window;
+        ));
+    }
     if uses_norm {
         uses.push(quote!(
             use gpo_runtime::normalize::normalize;
@@ -264,14 +288,27 @@ pub(super) fn generate(
         " computes the same bits as `gpo-export`'s interpreter on every IEEE-754 target."
             .to_owned(),
     ];
-    let reset_doc = if resets.is_empty() {
-        " Feed-forward: nothing to reset."
-    } else {
-        " Zeroes the recurrent state; call at every episode start."
+    let reset_doc = match (model.history.is_some(), states.is_empty()) {
+        (false, true) => " Feed-forward: nothing to reset.",
+        (false, false) => " Zeroes the recurrent state; call at every episode start.",
+        (true, true) => " Empties the observation window; call at every episode start.",
+        (true, false) => {
+            " Empties the observation window and zeroes the recurrent state; call at every episode start."
+        }
     };
+    let history = model.history.map(|k| {
+        let k = usize_lit(k);
+        let n = usize_lit(model.input_dim());
+        quote! {
+            /// Observations the controller's window holds (it acts on the last `HISTORY`).
+            pub const HISTORY: usize = #k;
+            /// Width of the network's input, `HISTORY · OBS_DIM`.
+            pub const INPUT_DIM: usize = #n;
+        }
+    });
     // Read-only views of the recurrent state, for debugging on the board:
     // `state()` for a single GRU, `state_k()` for each of several.
-    let accessors: Vec<TokenStream> = states
+    let mut accessors: Vec<TokenStream> = states
         .iter()
         .enumerate()
         .map(|(k, (h, n, units))| {
@@ -291,6 +328,14 @@ pub(super) fn generate(
             }
         })
         .collect();
+    if model.history.is_some() {
+        accessors.push(quote! {
+            /// The observation window as the last `act` left it (`[INPUT_DIM]`, oldest first).
+            pub const fn window(&self) -> &[f32; INPUT_DIM] {
+                &self.window.values
+            }
+        });
+    }
     let limits = if model.head.limits().is_some() {
         quote! {
             /// Lower actuator limits, `[ACTION_DIM]`: every action component is at least this.
@@ -323,6 +368,20 @@ pub(super) fn generate(
         });
         quote!(#o #a)
     };
+    let (struct_doc, new_doc) = match (model.history.is_some(), states.is_empty()) {
+        (true, true) => (
+            " The frozen learner, with its observation window. `Controller::new()` is",
+            " A controller at an episode start (its first `act` fills the window).",
+        ),
+        (true, false) => (
+            " The frozen learner, with its window and recurrent state. `Controller::new()` is",
+            " A controller at an episode start (zeroed recurrent state; its first `act` fills the window).",
+        ),
+        (false, _) => (
+            " The frozen learner, with its recurrent state. `Controller::new()` is",
+            " A controller with zeroed recurrent state.",
+        ),
+    };
     let controller = if fields.is_empty() {
         quote! {
             /// The frozen learner. `Controller::new()` is `const`, so it can live in a `static`.
@@ -338,7 +397,7 @@ pub(super) fn generate(
         }
     } else {
         quote! {
-            /// The frozen learner, with its recurrent state. `Controller::new()` is
+            #[doc = #struct_doc]
             /// `const`, so it can live in a `static`.
             #[derive(Debug, Clone)]
             pub struct Controller {
@@ -346,7 +405,7 @@ pub(super) fn generate(
             }
 
             impl Controller {
-                /// A controller with zeroed recurrent state.
+                #[doc = #new_doc]
                 pub const fn new() -> Self {
                     Self { #(#inits,)* }
                 }
@@ -373,6 +432,7 @@ pub(super) fn generate(
 
         /// Observation length.
         pub const OBS_DIM: usize = #obs_dim;
+        #history
         #dims
         /// sha256 of the `model.json` this crate was generated from.
         pub const MODEL_SHA256: &str = #sha;

@@ -267,8 +267,24 @@ pub fn import(
                 .map_err(|e| ctx.err(format!("metadata {key:?}"), e.to_string()))
         })
     };
-    let model = Model::new(provenance, obs_dim, chain.layers, head)
-        .with_names(names(meta::OBS_NAMES)?, names(meta::ACTION_NAMES)?);
+    // A gpo history controller: the graph reads the window of `k` observations.
+    let history = match meta_of(meta::HISTORY) {
+        None => 1,
+        Some(text) => match text.parse::<usize>() {
+            Ok(k) if k >= 1 && obs_dim % k == 0 => k,
+            _ => {
+                return Err(ctx.err(
+                    format!("metadata {:?}", meta::HISTORY),
+                    format!(
+                        "{text:?} is not a window length that divides the input width {obs_dim}"
+                    ),
+                ))
+            }
+        },
+    };
+    let model = Model::new(provenance, obs_dim / history, chain.layers, head)
+        .with_names(names(meta::OBS_NAMES)?, names(meta::ACTION_NAMES)?)
+        .with_history(history);
     model.validate().map_err(|source| ImportError::Invalid {
         path: path.to_path_buf(),
         source,

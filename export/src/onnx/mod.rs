@@ -59,6 +59,10 @@ pub mod meta {
     pub const OBS_NAMES: &str = "gpo.obs_names";
     /// The action entries' names, likewise.
     pub const ACTION_NAMES: &str = "gpo.action_names";
+    /// A history controller's window `k` (a decimal integer): the graph's
+    /// `obs` is the last `k` observations stacked oldest first, and the
+    /// names above are one observation's.
+    pub const HISTORY: &str = "gpo.history";
 }
 
 /// Operators the importer understands, by what they become.

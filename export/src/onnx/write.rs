@@ -7,7 +7,9 @@
 //! runtime computes it (`low + (high − low)·(0.5·(tanh(y) + 1))`, clipped),
 //! so other runtimes differ from gpo only by their `tanh` and summation order.
 //! `metadata_props` carry the provenance and the head, so importing the file
-//! gives back the same `model.json`.
+//! gives back the same `model.json`. A history controller's graph reads its
+//! window: `obs` is `[1, k·obs_dim]`, the last `k` observations stacked
+//! oldest first (the caller keeps the window; `gpo.history` says `k`).
 
 use std::path::Path;
 
@@ -107,7 +109,10 @@ impl Builder {
 }
 
 /// The model as an ONNX protobuf.
-pub fn to_onnx(model: &Model) -> Result<ModelProto> {
+pub fn to_onnx(history_model: &Model) -> Result<ModelProto> {
+    // The graph is the memoryless model over the window; the names stay one
+    // observation's, for the import to rebuild the history model.
+    let model = &history_model.windowed();
     let shape = model.validate()?;
     let mut b = Builder {
         nodes: Vec::new(),
@@ -267,7 +272,7 @@ pub fn to_onnx(model: &Model) -> Result<ModelProto> {
     // Names travel as metadata too, so the round trip gives the same model.json.
     let mut names = Vec::new();
     for (key, list) in [
-        (meta::OBS_NAMES, &model.obs_names),
+        (meta::OBS_NAMES, &history_model.obs_names),
         (meta::ACTION_NAMES, &model.action_names),
     ] {
         if !list.is_empty() {
@@ -297,6 +302,11 @@ pub fn to_onnx(model: &Model) -> Result<ModelProto> {
         ]
         .into_iter()
         .chain(names)
+        .chain(
+            history_model
+                .history
+                .map(|k| (meta::HISTORY, k.to_string())),
+        )
         .map(|(k, v)| StringStringEntryProto {
             key: k.into(),
             value: v,

@@ -129,6 +129,23 @@ panic = "abort"
     Ok(())
 }
 
+/// The logged steps the firmware runs: the first `SAMPLES / 2` of the
+/// first episode and of the second, so that a reset between episodes (a
+/// GRU's state, a history window) is exercised; the first `SAMPLES` steps
+/// when the log has one episode.
+fn sample(steps: &[Step]) -> Vec<Step> {
+    let half = SAMPLES / 2;
+    let second = steps.iter().position(|s| s.episode != steps[0].episode);
+    match second {
+        Some(i) if i >= half => steps[..half]
+            .iter()
+            .chain(steps[i..].iter().take(half))
+            .cloned()
+            .collect(),
+        _ => steps[..steps.len().min(SAMPLES)].to_vec(),
+    }
+}
+
 /// Generates, builds and runs the firmware, and compares its actions with `steps`.
 pub fn run(
     dir: &Path,
@@ -138,7 +155,7 @@ pub fn run(
     macs: usize,
     qemu: String,
 ) -> Result<FirmwareFigures> {
-    let steps = &steps[..steps.len().min(SAMPLES)];
+    let steps = &sample(steps);
     write_crate(dir, controller, name, steps)?;
     let target_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pipeline-firmware");
     let elf = firmware::build(dir, &target_dir, "gpo-pipeline-firmware", &[])?;

@@ -45,7 +45,22 @@ use super::rollout::{self, CompressionArg, EncodingArg, PolicyArg, RolloutArgs};
 use super::train::{self, Ended, Summary};
 
 /// The pipeline's task when neither `--task` nor the config names one.
-const DEFAULT_TASK: &str = "cartpole-hard";
+const DEFAULT_TASK: &str = "cartpole-stateless";
+
+/// The pipeline's configuration when neither `--task` nor `--config` is
+/// given: cart-pole without its velocities, learnt by a feed-forward
+/// learner on its last 4 observations, a controller that certifies over
+/// the stacked box exactly. 10⁶ steps (about 30 s on 2 cores): at 5·10⁵ one
+/// seed of five ended at 439/500 in a dip it recovers from (the measured
+/// seeds are in README.md).
+pub(crate) const DEFAULT_CONFIG: &str = "\
+task = \"cartpole-stateless\"
+algo = \"gpo-clip\"
+learner = \"history\"
+history = 4
+shared = false
+total_steps = 1000000
+";
 /// The pipeline's algorithm when neither `--algo` nor the config names one.
 const DEFAULT_ALGO: Algo = Algo::GpoClip;
 
@@ -55,10 +70,18 @@ const MARKER: &str = ".gpo-pipeline";
 /// Arguments of `gpo pipeline`.
 #[derive(Debug, Args)]
 pub struct PipelineArgs {
-    /// Task (`gpo tasks`) [default: the config's `task`, else cartpole-hard: a
-    /// `-hard` variant (noisy, partial observations) that trains in seconds on 2 cores].
+    /// Task (`gpo tasks`) [default: the config's `task`; with neither --task
+    /// nor --config, the built-in run: cartpole-stateless (no velocities) with
+    /// a history learner on the last 4 observations, 10⁶ steps].
     #[arg(long)]
     task: Option<String>,
+    /// The learner's network, replacing the config's: mlp, gru, or history
+    /// (a feed-forward network on the last `--history` observations).
+    #[arg(long, value_enum)]
+    learner: Option<train::LearnerArg>,
+    /// Window of a history learner [default: the config's `history`, else 4].
+    #[arg(long, value_name = "K")]
+    history: Option<usize>,
     /// Algorithm (`gpo algos`) [default: the config's `algo`, else gpo-clip].
     #[arg(long)]
     algo: Option<String>,
@@ -86,7 +109,7 @@ pub struct PipelineArgs {
     saturation: f64,
     /// Continue an interrupted pipeline's training from DIR/train, then run the
     /// rest (task, algorithm, seed and config come from its checkpoint).
-    #[arg(long, conflicts_with_all = ["task", "algo", "seed", "config"])]
+    #[arg(long, conflicts_with_all = ["task", "algo", "seed", "config", "learner", "history"])]
     resume: bool,
     /// Skip the Cortex-M4F stage even if the target and QEMU are installed.
     #[arg(long)]
@@ -271,8 +294,12 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
             seed: args.seed,
             steps: args.steps,
             noise: None,
+            learner: args.learner,
+            history: args.history,
             teacher: None,
             fallback: (DEFAULT_TASK, DEFAULT_ALGO),
+            builtin: (args.task.is_none() && args.config.is_none())
+                .then_some((DEFAULT_CONFIG, "<gpo pipeline's built-in config>")),
         };
         Some(run.trainer()?)
     };

@@ -50,6 +50,16 @@ pub struct TrainConfig {
     pub vf_coef: f64,
     /// Global gradient-norm clip.
     pub max_grad_norm: f64,
+    /// The learner's network: `mlp` (the `hidden` widths on the current
+    /// observation), `gru` (encoder → GRU → head, sized by `memory`), or
+    /// `history` (the `hidden` widths on the last `history` observations,
+    /// oldest first; what many robot controllers ship, and it certifies
+    /// over the stacked box exactly).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learner: Option<Learner>,
+    /// Window length `k` of a history learner (2–64; unset: 4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history: Option<usize>,
     /// Hidden layer widths of every network.
     pub hidden: Vec<usize>,
     /// Hidden activation: relu, leaky_relu, tanh, sigmoid, silu, elu.
@@ -97,9 +107,10 @@ pub struct TrainConfig {
     /// reported returns stay unscaled).
     #[serde(default = "one")]
     pub reward_scale: f64,
-    /// A recurrent learner (encoder → GRU → head) instead of `hidden`; also
-    /// used by ADVISOR's auxiliary policy and by a critic that sees only `o`.
-    /// The guider and a privileged critic stay feed-forward on `[s, o]`.
+    /// Sizes of the recurrent learner of `learner = "gru"` (encoder → GRU →
+    /// head, instead of `hidden`); also used by ADVISOR's auxiliary policy
+    /// and by a critic that sees only `o`. The guider and a privileged critic
+    /// stay feed-forward on `[s, o]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub memory: Option<MemoryNet>,
     /// The pre-trained teacher of a teacher-first algorithm (dagger, ppo-bc-t,
@@ -110,6 +121,32 @@ pub struct TrainConfig {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub teacher: Option<std::path::PathBuf>,
 }
+
+/// What the learner is (TOML: `learner = "gru"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Learner {
+    /// Feed-forward on the current observation.
+    Mlp,
+    /// Recurrent: encoder → GRU → head (`memory` gives the sizes).
+    Gru,
+    /// Feed-forward on a window of the last `history` observations.
+    History,
+}
+
+impl Learner {
+    /// The TOML name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Learner::Mlp => "mlp",
+            Learner::Gru => "gru",
+            Learner::History => "history",
+        }
+    }
+}
+
+/// A history learner's window when `history` is unset.
+pub const DEFAULT_HISTORY: usize = 4;
 
 /// Shape of a recurrent network (TOML: `memory = { encoder = [64], gru = 64, head = [64] }`).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -164,6 +201,50 @@ impl TrainConfig {
         crate::env::TaskRef {
             name: &self.task,
             noise: self.noise,
+            history: self.history_len(),
+        }
+    }
+
+    /// What the learner is: `learner`, or for a configuration written
+    /// before that key existed, `gru` where `memory` is set, else `mlp`.
+    pub fn learner_kind(&self) -> Learner {
+        self.learner.unwrap_or(if self.memory.is_some() {
+            Learner::Gru
+        } else {
+            Learner::Mlp
+        })
+    }
+
+    /// Makes the learner `kind` (what `learner = …` in TOML does): a GRU
+    /// keeps `memory` or gets [`MemoryNet::small`] and stops sharing the
+    /// guider's network; the others drop `memory`. `history` sets a
+    /// history learner's window (ignored for the others).
+    pub fn set_learner(&mut self, kind: Learner, history: Option<usize>) {
+        self.learner = Some(kind);
+        match kind {
+            Learner::Gru => {
+                self.memory.get_or_insert_with(MemoryNet::small);
+                self.shared = false;
+                self.history = None;
+            }
+            Learner::Mlp => {
+                self.memory = None;
+                self.history = None;
+            }
+            Learner::History => {
+                self.memory = None;
+                if history.is_some() {
+                    self.history = history;
+                }
+            }
+        }
+    }
+
+    /// Observations the learner sees per step (1 unless a history learner).
+    pub fn history_len(&self) -> usize {
+        match self.learner_kind() {
+            Learner::History => self.history.unwrap_or(DEFAULT_HISTORY),
+            _ => 1,
         }
     }
 
@@ -249,7 +330,8 @@ mod tests {
                 "# memory = { encoder = [64], gru = 64, head = [64] }    (unset)",
                 "memory = { encoder = [64], gru = 64, head = [64] }",
             )
-            .replace("shared = true", "shared = false");
+            .replace("shared = true", "shared = false")
+            .replace("learner = \"mlp\"", "learner = \"gru\"");
         let c = TrainConfig::with_toml(
             &TrainConfig::defaults("tigerdoor", Algo::Ppo),
             &uncommented,
@@ -295,6 +377,71 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("c.toml") && e.contains("nosie"), "{e}");
+    }
+
+    #[test]
+    fn one_key_switches_the_learner() {
+        let physics = TrainConfig::defaults("cartpole-stateless", Algo::GpoClip);
+        assert_eq!(physics.learner_kind(), Learner::Mlp);
+        assert!(physics.shared);
+        // `learner = "gru"` alone: the default sizes, separate networks.
+        let c = TrainConfig::with_toml(&physics, "learner = \"gru\"", "c.toml").unwrap();
+        assert_eq!(
+            (c.learner_kind(), c.memory.clone(), c.shared),
+            (Learner::Gru, Some(MemoryNet::small()), false)
+        );
+        assert_eq!(c.history_len(), 1);
+        // `memory` alone, as configs said it before `learner` existed.
+        let c = TrainConfig::with_toml(
+            &physics,
+            "memory = { encoder = [32], gru = 32, head = [32] }",
+            "c.toml",
+        )
+        .unwrap();
+        assert_eq!((c.learner_kind(), c.shared), (Learner::Gru, false));
+        // A history learner: the window, 4 unless given; the trunk may stay shared.
+        let c = TrainConfig::with_toml(&physics, "learner = \"history\"", "c.toml").unwrap();
+        assert_eq!(
+            (c.learner_kind(), c.history_len(), c.shared),
+            (Learner::History, 4, true)
+        );
+        assert_eq!(c.task_ref().history, 4);
+        let c = TrainConfig::with_toml(&physics, "learner = \"history\"\nhistory = 8", "c.toml")
+            .unwrap();
+        assert_eq!(c.history_len(), 8);
+        // A memory task's GRU goes when another learner is asked for.
+        let memory = TrainConfig::defaults("repeat-previous-easy", Algo::GpoClip);
+        let c = TrainConfig::with_toml(&memory, "learner = \"mlp\"", "c.toml").unwrap();
+        assert_eq!((c.learner_kind(), c.memory.clone()), (Learner::Mlp, None));
+        // The same switches from the command line's `set_learner`.
+        let mut c = physics.clone();
+        c.set_learner(Learner::History, Some(3));
+        assert_eq!((c.history_len(), c.validate()), (3, Ok(())));
+        c.set_learner(Learner::Gru, None);
+        assert_eq!(
+            (c.history_len(), c.shared, c.validate()),
+            (1, false, Ok(()))
+        );
+        // Contradictions and out-of-range windows name the key.
+        for (text, key) in [
+            ("learner = \"mlp\"\nhistory = 4", "history"),
+            ("learner = \"history\"\nhistory = 1", "history"),
+            ("learner = \"history\"\nhistory = 1000000", "history"),
+            (
+                "learner = \"history\"\nmemory = { encoder = [8], gru = 8, head = [] }",
+                "memory",
+            ),
+            ("learner = \"lstm\"", "learner"),
+        ] {
+            let e = TrainConfig::with_toml(&physics, text, "c.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key), "{text}: {e}");
+        }
+        // Printed defaults show the key with its value, and the window commented out.
+        let text = physics.to_commented_toml().unwrap();
+        assert!(text.contains("\nlearner = \"mlp\"\n"), "{text}");
+        assert!(text.contains("# history = 4    (unset)"), "{text}");
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! Per-task default configurations: the paper's tables, scaled to this machine's budget.
 
-use super::{MemoryNet, TrainConfig};
+use super::{Learner, MemoryNet, TrainConfig};
 use crate::algo::gpo::{Halt, InnerClip, MaskOn};
 use crate::algo::Algo;
 
@@ -58,6 +58,7 @@ impl TrainConfig {
         self.max_grad_norm = 0.5;
         self.activation = "leaky_relu".into();
         self.shared = false;
+        self.learner = Some(Learner::Gru);
         self.memory = Some(MemoryNet::small());
         self.eval_every = 10;
         self.eval_episodes = 32;
@@ -143,6 +144,8 @@ impl TrainConfig {
             eval_episodes: 200,
             noise: None,
             reward_scale: 1.0,
+            learner: Some(Learner::Mlp),
+            history: None,
             memory: None,
             teacher: None,
         }

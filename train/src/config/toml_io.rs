@@ -1,6 +1,8 @@
 //! Configuration as TOML: a document's keys merged over the defaults, and the defaults printed as a commented document.
 
-use super::{TrainConfig, DEFAULT_ALGO, DEFAULT_TASK, MEMORY_NET_DOCS, TRAIN_CONFIG_DOCS};
+use super::{
+    Learner, MemoryNet, TrainConfig, DEFAULT_ALGO, DEFAULT_TASK, MEMORY_NET_DOCS, TRAIN_CONFIG_DOCS,
+};
 use crate::algo::Algo;
 use crate::TrainError;
 
@@ -56,6 +58,34 @@ impl TrainConfig {
             .parse()
             .map_err(|e: toml::de::Error| err(e.to_string()))?;
         let mut merged = toml::Table::try_from(base).map_err(|e| err(e.to_string()))?;
+        let learner = overrides.get("learner").and_then(toml::Value::as_str);
+        // One key switches the learner: `learner` brings (or drops) the
+        // sizes of a GRU, and `memory` alone, as written before `learner`
+        // existed, still means a GRU learner. A GRU learner cannot share
+        // the guider's network, so `shared` follows unless given.
+        let gru = match (learner, overrides.contains_key("memory")) {
+            (Some(l), false) => {
+                if l == Learner::Gru.name() {
+                    if !merged.contains_key("memory") {
+                        let small = toml::Value::try_from(MemoryNet::small())
+                            .map_err(|e| err(e.to_string()))?;
+                        merged.insert("memory".into(), small);
+                    }
+                } else {
+                    merged.remove("memory");
+                }
+                l == Learner::Gru.name()
+            }
+            (None, true) => {
+                merged.insert("learner".into(), Learner::Gru.name().into());
+                true
+            }
+            (Some(l), true) => l == Learner::Gru.name(),
+            (None, false) => false,
+        };
+        if gru && !overrides.contains_key("shared") {
+            merged.insert("shared".into(), false.into());
+        }
         for (k, v) in overrides {
             merged.insert(k, v);
         }
@@ -175,6 +205,7 @@ impl TrainConfig {
                 None => {
                     let example = match *key {
                         "noise" => "0.2".to_owned(),
+                        "history" => super::DEFAULT_HISTORY.to_string(),
                         "teacher" => "\"runs/teacher/checkpoint.json\"".to_owned(),
                         "memory" => {
                             let fields: Vec<&str> =

@@ -1,6 +1,10 @@
 //! Range checks that serde cannot express, each a [`ConfigError`] naming the key and its value.
 
-use super::TrainConfig;
+use super::{Learner, TrainConfig};
+
+/// Longest history window: a window of `k` observations multiplies the
+/// first layer's inputs by `k`.
+const MAX_HISTORY: usize = 64;
 use crate::algo::gpo::InnerClip;
 use crate::algo::Algo;
 
@@ -47,6 +51,45 @@ impl TrainConfig {
                     self.num_envs * self.unroll
                 ),
             ));
+        }
+        match (self.learner_kind(), &self.memory) {
+            (Learner::Gru, None) => {
+                return Err(bad(
+                    "memory",
+                    "(unset)",
+                    "is needed by learner = \"gru\": e.g. memory = { encoder = [64], gru = 64, head = [64] }",
+                ))
+            }
+            (l @ (Learner::Mlp | Learner::History), Some(_)) => {
+                return Err(bad(
+                    "memory",
+                    "{ … }",
+                    format!(
+                        "sizes a GRU learner, but learner = {:?}; remove memory or set learner = \"gru\"",
+                        l.name()
+                    ),
+                ))
+            }
+            _ => {}
+        }
+        if let Some(k) = self.history {
+            if !(2..=MAX_HISTORY).contains(&k) {
+                return Err(bad(
+                    "history",
+                    k,
+                    format!("must be in 2..={MAX_HISTORY} (a window of 1 is learner = \"mlp\")"),
+                ));
+            }
+            if self.learner_kind() != Learner::History {
+                return Err(bad(
+                    "history",
+                    k,
+                    format!(
+                        "is the window of learner = \"history\", but learner = {:?}",
+                        self.learner_kind().name()
+                    ),
+                ));
+            }
         }
         if let Some(m) = &self.memory {
             if m.encoder.is_empty() || m.encoder.contains(&0) || m.gru == 0 || m.head.contains(&0) {

@@ -7,6 +7,7 @@
 //! Environments reset themselves when an episode ends and report the final
 //! observation, so a truncated episode can still be bootstrapped.
 
+pub mod history;
 pub mod memory;
 pub mod physics;
 pub mod tigerdoor;
@@ -87,6 +88,12 @@ pub trait VecEnv: Send {
     fn save_state(&self) -> Value;
     /// Restores [`VecEnv::save_state`]'s output.
     fn load_state(&mut self, state: &Value) -> Result<(), serde_json::Error>;
+    /// The task as checkpoints and logs describe it: the spec's, except
+    /// under a wrapper that changes what the learner sees (a history
+    /// window describes the inner task's per-step observation).
+    fn task_info(&self) -> TaskInfo {
+        self.spec().task_info()
+    }
 }
 
 /// How batched environments encode their per-env state in a checkpoint.
@@ -171,19 +178,39 @@ pub fn tasks() -> Vec<(String, String)> {
     out
 }
 
-/// A task name with its observation-noise override (what building an env needs).
+/// A task name with its observation-noise override and the learner's
+/// observation window (what building an env needs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TaskRef<'a> {
     /// Task name (`gpo tasks`).
     pub name: &'a str,
     /// Noise σ replacing the variant's (simulated tasks only).
     pub noise: Option<f64>,
+    /// Observations the learner sees per step: 1, or a history learner's
+    /// window `k` ([`history::History`]).
+    pub history: usize,
 }
 
 impl<'a> TaskRef<'a> {
     /// The task as its variant defines it.
     pub fn new(name: &'a str) -> Self {
-        TaskRef { name, noise: None }
+        TaskRef {
+            name,
+            noise: None,
+            history: 1,
+        }
+    }
+
+    /// `num_envs` environments of this task, seeded from `seed`, wrapped in
+    /// a [`history::History`] window when `history > 1`; `None` for an
+    /// unknown task.
+    pub fn make(&self, num_envs: usize, seed: u64) -> Option<Box<dyn VecEnv>> {
+        let env = make(self.name, num_envs, seed, self.noise)?;
+        Some(if self.history > 1 {
+            Box::new(history::History::new(env, self.history))
+        } else {
+            env
+        })
     }
 }
 

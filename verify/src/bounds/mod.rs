@@ -308,12 +308,32 @@ pub(crate) fn with_hidden(r: &Bounds, hidden: &[usize]) -> Bounds {
     s
 }
 
+/// `p` over a history model's window: its per-step box repeated `k`
+/// times, oldest slot first (the layout of `Model::history`).
+pub fn stacked(p: &Property, k: usize) -> Property {
+    let rep = |v: &[f64]| v.repeat(k);
+    Property {
+        obs_low: rep(&p.obs_low),
+        obs_high: rep(&p.obs_high),
+        ..p.clone()
+    }
+}
+
 /// Certifies one property of `model`.
+///
+/// A history model is certified as the memoryless model over its window
+/// ([`Model::windowed`]) on the stacked box ([`stacked`]): every window the
+/// controller can hold is made of observations from the box (an episode's
+/// start repeats its first one), so no state is over-approximated; the
+/// result states the stacked box, and a counterexample is a whole window.
 pub fn certify(
     model: &Model,
     p: &Property,
     opts: &Options,
 ) -> Result<PropertyResult, gpo_export::ModelError> {
+    if let Some(k) = model.history {
+        return certify(&model.windowed(), &stacked(p, k), opts);
+    }
     let start = Instant::now();
     let net = Net::from_model(model);
     let mut interp = Interpreter::new(model)?;

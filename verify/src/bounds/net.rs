@@ -276,7 +276,7 @@ impl Net {
         }
         segments.push(Segment::Ops(ops));
         Net {
-            input_dim: model.obs_dim,
+            input_dim: model.input_dim(),
             segments,
             head: model.head.clone(),
         }

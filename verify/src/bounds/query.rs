@@ -318,6 +318,23 @@ pub fn check(
     query: &Query,
     opts: &Options,
 ) -> Result<QueryResult, gpo_export::ModelError> {
+    // A history model: the memoryless model over its window, on each case's
+    // box repeated per slot (see `bounds::certify`).
+    if let Some(k) = model.history {
+        let stacked = Query {
+            name: query.name.clone(),
+            cases: query
+                .cases
+                .iter()
+                .map(|c| Case {
+                    obs_low: c.obs_low.repeat(k),
+                    obs_high: c.obs_high.repeat(k),
+                    clause: c.clause.clone(),
+                })
+                .collect(),
+        };
+        return check(&model.windowed(), &stacked, opts);
+    }
     let start = Instant::now();
     let mut interp = Interpreter::new(model)?;
     let hidden: Vec<usize> = interp.state().iter().map(Vec::len).collect();
