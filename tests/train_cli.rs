@@ -126,6 +126,43 @@ fn teacher_first_algorithms_train_from_a_ppo_teacher_on_the_full_task() {
             "the teacher is evaluated"
         );
     }
+    // DAgger's aggregated dataset is part of the checkpoint: half the run,
+    // resumed, ends in the same bytes as the whole run.
+    let (code, _, err) = gpo(&[
+        "train",
+        "--task",
+        "cartpole-hard",
+        "--algo",
+        "dagger",
+        "--teacher",
+        &teacher,
+        "--steps",
+        "4096",
+        "--out",
+        &dir("dagger-half"),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = gpo(&[
+        "train",
+        "--resume",
+        &dir("dagger-half"),
+        "--steps",
+        "8192",
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let whole = std::fs::read(format!("{}/checkpoint.json", dir("dagger"))).unwrap();
+    let resumed = std::fs::read(format!("{}/checkpoint.json", dir("dagger-half"))).unwrap();
+    assert!(
+        whole == resumed,
+        "a resumed DAgger run differs from an uninterrupted one"
+    );
+    let ckpt: serde_json::Value = serde_json::from_slice(&whole).unwrap();
+    assert!(
+        ckpt["state"]["dagger"]["inputs"].is_string(),
+        "the checkpoint holds the aggregate"
+    );
     // Without a teacher, with a teacher of another system, with one that
     // does not see the state, and with an algorithm that takes none.
     let cases: [(&[&str], &str); 4] = [

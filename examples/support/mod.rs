@@ -8,7 +8,6 @@ use gpo_report::plot::{mean_curves, CurveGroup};
 use gpo_report::stats::{mean_sd_cell, Summary};
 use gpo_train::algo::{Algo, Role};
 use gpo_train::config::TrainConfig;
-use gpo_train::env::TaskRef;
 use gpo_train::eval::evaluate;
 use gpo_train::trainer::Trainer;
 
@@ -62,9 +61,10 @@ pub fn train(task: &str, algo: Algo, seed: u64, steps: Option<u64>, episodes: us
         }
     }
     let eval = |role, deterministic| {
+        // The run's own task: its noise override and a history learner's window.
         evaluate(
             &t.agent,
-            TaskRef::new(task),
+            t.cfg.task_ref(),
             role,
             episodes,
             1_000 + seed,

@@ -35,7 +35,8 @@ pub struct LayerReport {
 /// - `activation_bytes`: the widest pair of buffers alive at once (a layer's
 ///   input and output); activations run in place. An upper bound on what
 ///   `act` keeps on the stack for data, before the compiler overlaps locals.
-/// - `state_bytes`: recurrent state kept in the `Controller` (RAM for its life).
+/// - `state_bytes`: state kept in the `Controller` (RAM for its life): GRU
+///   states and a history controller's observation window.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct ExportReport {
     /// Per layer.
@@ -44,7 +45,7 @@ pub struct ExportReport {
     pub weight_bytes: usize,
     /// Stack for activation buffers.
     pub activation_bytes: usize,
-    /// RAM for recurrent state.
+    /// RAM for the `Controller`'s state (GRU states, observation window).
     pub state_bytes: usize,
     /// `activation_bytes + state_bytes`.
     pub ram_bytes: usize,
@@ -171,7 +172,7 @@ impl fmt::Display for ExportReport {
         writeln!(f, "flash (weights): {} bytes", self.weight_bytes)?;
         writeln!(
             f,
-            "RAM: {} bytes ({} activation buffers + {} recurrent state)",
+            "RAM: {} bytes ({} activation buffers + {} controller state)",
             self.ram_bytes, self.activation_bytes, self.state_bytes
         )?;
         writeln!(

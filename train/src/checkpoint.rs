@@ -38,6 +38,9 @@ pub struct TrainState {
     /// Each env's recurrent states (recurrent networks only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub memory: Option<crate::agent::Memory>,
+    /// DAgger's aggregated dataset (`algo = "dagger"` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dagger: Option<crate::algo::dagger::Aggregate>,
     /// Latest learner evaluation.
     pub learner_return: Option<f64>,
     /// Latest guider evaluation.

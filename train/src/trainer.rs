@@ -7,6 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
 
 use crate::agent::{Agent, Memory};
+use crate::algo::dagger::{self, Aggregate};
 use crate::algo::update::{update, UpdateStats};
 use crate::algo::{elf, Algo, Follower, Role};
 use crate::checkpoint::{Checkpoint, TrainState};
@@ -96,6 +97,8 @@ pub struct Trainer {
     pub iteration: u64,
     running: Vec<f64>,
     memory: Memory,
+    /// DAgger's aggregated dataset (`algo = "dagger"` only).
+    dagger: Option<Aggregate>,
     learner_return: Option<f64>,
     guider_return: Option<f64>,
 }
@@ -166,6 +169,7 @@ impl Trainer {
         }
         Ok(Trainer {
             memory: agent.memory(cfg.num_envs),
+            dagger: (cfg.algo == Algo::Dagger).then(|| Aggregate::new(0, 0)),
             adam: Adam::new(cfg.lr),
             running: vec![0.0; cfg.num_envs],
             cfg,
@@ -236,6 +240,7 @@ impl Trainer {
             iteration: ckpt.state.iteration,
             running: ckpt.state.running_returns,
             memory,
+            dagger: ckpt.state.dagger,
             learner_return: ckpt.state.learner_return,
             guider_return: ckpt.state.guider_return,
         })
@@ -281,6 +286,15 @@ impl Trainer {
         let t_rollout = start.elapsed().as_secs_f64();
         let stats = if behaviour == Role::Follower {
             elf::follower_update(&mut self.agent, &self.cfg, &rollout, &mut self.rng)
+        } else if let Some(data) = self.dagger.as_mut() {
+            dagger::update(
+                &mut self.agent,
+                &mut self.adam,
+                &self.cfg,
+                data,
+                &rollout,
+                &mut self.rng,
+            )
         } else {
             elf::shape(&self.agent, &mut rollout, self.cfg.gamma);
             update(
@@ -375,6 +389,7 @@ impl Trainer {
                 iteration: self.iteration,
                 running_returns: self.running.clone(),
                 memory: self.memory.is_recurrent().then(|| self.memory.clone()),
+                dagger: self.dagger.clone(),
                 learner_return: self.learner_return,
                 guider_return: self.guider_return,
             },

@@ -570,8 +570,14 @@ fn certify_stage(
         let status = match &r.status {
             Status::Certified { by } => format!("certified by {by}"),
             Status::Violated { counterexample } => format!(
-                "violated: obs {:?} gives {}",
-                counterexample.obs, counterexample.action
+                "violated: {} {:?} gives {}",
+                if model.history.is_some() {
+                    "window (oldest first)"
+                } else {
+                    "obs"
+                },
+                counterexample.obs,
+                counterexample.action
             ),
             Status::Unknown { reason } => format!("unknown: {reason}"),
         };

@@ -4,6 +4,7 @@
 //! with the learner, and teacher-first ones, which are given a pre-trained
 //! privileged teacher (`gpo train --teacher CHECKPOINT`) and never change it.
 
+pub mod dagger;
 pub mod elf;
 pub mod gae;
 pub mod gpo;
@@ -216,7 +217,7 @@ impl Algo {
             }
             Algo::GpoAblation => "GPO-penalty without the learner's BC term",
             Algo::Dagger => {
-                "teacher-first DAgger: teacher acts in iteration 1, then the learner; learner clones the teacher"
+                "teacher-first DAgger: teacher acts in iteration 1, then the learner; learner clones the teacher on every state visited so far (aggregated)"
             }
             Algo::PpoBcT => "teacher-first PPO+BC: learner acts, PPO with critic V(s, o) + cloning",
             Algo::Advisor => {
@@ -268,7 +269,10 @@ impl Algo {
             Algo::GpoNaive => s(Guider, true, G::Penalty, true, W::Zero),
             Algo::GpoPenalty => s(Guider, true, G::Penalty, true, W::Alpha),
             Algo::GpoClip => s(Guider, true, G::DoubleClip, true, W::Fixed),
-            Algo::GpoAblation => s(Guider, true, G::Penalty, false, W::Alpha),
+            // The paper's appendix: the learner's PPO term at weight 1 (the
+            // adaptive α, which starts at 0, would leave the learner with no
+            // gradient until the KL first passes its target).
+            Algo::GpoAblation => s(Guider, true, G::Penalty, false, W::One),
             Algo::Dagger => s(Learner, false, G::Teacher, true, W::Zero),
             Algo::PpoBcT => s(Learner, true, G::Teacher, true, W::One),
             Algo::Advisor => s(Learner, false, G::Teacher, true, W::Advisor),
@@ -332,6 +336,7 @@ mod tests {
         );
         assert!(
             !Algo::GpoAblation.spec().learner_bc
+                && Algo::GpoAblation.spec().learner_rl == RlWeight::One
                 && Algo::GpoNaive.spec().learner_rl == RlWeight::Zero
         );
     }

@@ -603,6 +603,41 @@ mod tests {
     }
 
     #[test]
+    fn dagger_aggregates_every_visited_state_and_clones_the_teacher_on_them() {
+        let (mut agent, cfg, r) = teacher_setup(Algo::Dagger);
+        let mut adam = Adam::new(cfg.lr);
+        let mut data = super::super::dagger::Aggregate::new(0, 0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let n = r.obs.ncols();
+        let kl_on_first = |agent: &Agent| {
+            let teacher = agent.teacher.as_ref().unwrap();
+            let p_mu = teacher.params(&r.obs, &r.state);
+            let p = agent
+                .learner
+                .predict(&agent.learner_norm.apply(&agent.learner_input(&r.obs)));
+            agent.dist.kl(&p_mu, &p).iter().sum::<f64>() / n as f64
+        };
+        let before = kl_on_first(&agent);
+        let first = agent.learner_input(&r.obs);
+        for i in 1..=30 {
+            let st =
+                super::super::dagger::update(&mut agent, &mut adam, &cfg, &mut data, &r, &mut rng);
+            assert!(st.kl.is_finite() && st.kl >= 0.0);
+            assert_eq!(
+                data.len(),
+                i * n,
+                "one rollout's worth of steps joins each time"
+            );
+        }
+        // The first rollout's states are kept, first, with the teacher's labels.
+        assert_eq!(&data.inputs[..first.len()], first.as_slice());
+        let labels = agent.teacher.as_ref().unwrap().params(&r.obs, &r.state);
+        assert_eq!(&data.targets[..labels.len()], labels.as_slice());
+        let after = kl_on_first(&agent);
+        assert!(after < 0.5 * before, "KL(μ ‖ π) {before} → {after}");
+    }
+
+    #[test]
     fn dagger_is_cloning_of_the_teacher_alone() {
         // DAgger's learner loss is KL(μ ‖ π) on the states it visits: its
         // gradient is π − μ in the logits, per sample, and nothing else.

@@ -132,6 +132,15 @@ impl TrainConfig {
                 ),
             ));
         }
+        if self.algo == Algo::Dagger && self.memory.is_some() {
+            return Err(bad(
+                "learner",
+                "\"gru\"",
+                "algo = \"dagger\" aggregates every visited step into one dataset, which a \
+                 recurrent learner cannot train on step by step; use learner = \"mlp\" or \
+                 \"history\", or a teacher-first algorithm without aggregation (ppo-bc-t, advisor)",
+            ));
+        }
         if self.algo.spec().follower != crate::algo::Follower::None && self.memory.is_some() {
             return Err(bad(
                 "memory",

@@ -11,7 +11,9 @@
 //! of the card just dealt, including on the step that switches to play;
 //! later play steps show suit 0, as POPGym's `make_obs(0)` does.
 //! Privileged state: the suit to output next, one-hot (4; zeros while
-//! watching) — GPO.md's "the card to output".
+//! watching) — GPO.md's "the card to output" — then the fraction of the
+//! episode elapsed, `t/(2N − 1)` (1), which a privileged critic `V(s, o)`
+//! needs to tell how much return is left.
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -50,7 +52,7 @@ impl Game for Autoencode {
     fn info(level: Level) -> GameInfo {
         GameInfo {
             obs_dim: 6,
-            state_dim: 4,
+            state_dim: 5,
             actions: 4,
             max_steps: 2 * DECK_SIZE * decks(level) - 1,
         }
@@ -72,8 +74,16 @@ impl Game for Autoencode {
         one_hot(&mut o[..2], usize::from(self.play));
         one_hot(&mut o[2..], self.shown);
         if let (true, Some(&c)) = (self.play, self.hand.last()) {
-            one_hot(s, suit(c));
+            one_hot(&mut s[..4], suit(c));
         }
+        // Steps so far: the hand grows by one a watch step from one card,
+        // then shrinks by one a play step from N.
+        let t = if self.play {
+            2 * self.cards - 1 - self.hand.len()
+        } else {
+            self.hand.len() - 1
+        };
+        s[4] = t as f64 / (2 * self.cards - 1) as f64;
     }
 
     fn step(&mut self, a: usize, _rng: &mut ChaCha8Rng) -> Outcome {
@@ -110,7 +120,7 @@ mod tests {
     #[test]
     fn rules_rewards_and_lengths_match_popgym() {
         for (level, n) in [(Level::Easy, 52), (Level::Medium, 104), (Level::Hard, 156)] {
-            let (ret, steps, term) = episode::<Autoencode>(level, 1, |_, _, s| argmax(s));
+            let (ret, steps, term) = episode::<Autoencode>(level, 1, |_, _, s| argmax(&s[..4]));
             assert!(
                 (ret - 1.0).abs() < 1e-12 && steps == 2 * n - 1 && term,
                 "{level:?}"

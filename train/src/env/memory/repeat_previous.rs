@@ -9,7 +9,10 @@
 //!
 //! Observation: the shown card's suit, one-hot (4). Privileged state: the
 //! suit the action is scored against, one-hot (4; zeros before `k` cards
-//! are in hand) — GPO.md's `o_{t−k}`.
+//! are in hand) — GPO.md's `o_{t−k}` — then the fraction of the episode
+//! elapsed, `t/(N − 1)` (1): without it a privileged critic `V(s, o)`
+//! cannot tell how much return is left, which the learner's own recurrent
+//! critic can by counting.
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -56,7 +59,7 @@ impl Game for RepeatPrevious {
         let (decks, _) = params(level);
         GameInfo {
             obs_dim: 4,
-            state_dim: 4,
+            state_dim: 5,
             actions: 4,
             max_steps: DECK_SIZE * decks - 1,
         }
@@ -79,8 +82,10 @@ impl Game for RepeatPrevious {
             one_hot(o, suit(c));
         }
         if let Some(c) = self.target() {
-            one_hot(s, suit(c));
+            one_hot(&mut s[..4], suit(c));
         }
+        // Steps played so far: one card is dealt at reset, one per step.
+        s[4] = (self.hand.len() - 1) as f64 / (self.cards - 1) as f64;
     }
 
     fn step(&mut self, a: usize, _rng: &mut ChaCha8Rng) -> Outcome {
@@ -114,7 +119,7 @@ mod tests {
             (Level::Hard, 155, 64),
         ] {
             // The privileged state is exactly what a perfect player needs.
-            let (ret, steps, term) = episode::<RepeatPrevious>(level, 1, |_, _, s| argmax(s));
+            let (ret, steps, term) = episode::<RepeatPrevious>(level, 1, |_, _, s| argmax(&s[..4]));
             assert!(
                 (ret - 1.0).abs() < 1e-12 && steps == len && term,
                 "{level:?}"
@@ -128,7 +133,8 @@ mod tests {
             let mut seen = 0;
             let (ret, _, _) = episode::<RepeatPrevious>(level, 3, |g, o, s| {
                 seen += 1;
-                assert_eq!(s.iter().sum::<f64>(), f64::from(u8::from(seen >= k)));
+                assert_eq!(s[..4].iter().sum::<f64>(), f64::from(u8::from(seen >= k)));
+                assert_eq!(s[4], (seen - 1) as f64 / (len as f64));
                 assert_eq!(o.iter().sum::<f64>(), 1.0);
                 assert_eq!(g.hand.len(), seen);
                 0
