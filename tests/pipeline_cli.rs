@@ -171,6 +171,9 @@ fn continuous_pipeline_runs_every_stage_and_reports() {
         "{:?}",
         required[0]
     );
+    // Returns are stated beside the task's best (500 on cart-pole).
+    assert!(stdout.contains("% of the best, 500)"), "{stdout}");
+    assert_eq!(result["best_return"], 500.0);
     // The printed table and the report carry the same summary.
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     for needle in [

@@ -177,6 +177,9 @@ pub struct PipelineResult {
     pub rollout: Option<(usize, u64, f64)>,
     /// The task's episode length limit.
     pub max_episode_steps: usize,
+    /// The best episode return the task allows, where it is known
+    /// (`gpo_train::env::best_return`).
+    pub best_return: Option<f64>,
     /// Replay through model.json: passed, steps, largest |Δ|.
     pub replay_model: Option<(bool, usize, f64)>,
     /// Replay through the compiled crate.
@@ -322,6 +325,7 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
         export: None,
         rollout: None,
         max_episode_steps: trainer.spec.max_steps,
+        best_return: env::best_return(&task, trainer.spec.max_steps),
         replay_model: None,
         replay_crate: None,
         firmware: None,

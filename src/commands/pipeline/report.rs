@@ -26,17 +26,22 @@ pub fn summary_table(r: &PipelineResult) -> String {
         format!("{}, {}, {}", r.task, r.algo, r.seed),
     )];
     if let Some(e) = &r.eval {
+        // Each return beside the task's best, where that is known.
+        let of_best = |v: [f64; 2]| match r.best_return {
+            Some(b) if b > 0.0 => format!("{} ({:.0} % of the best, {b})", pm(v), 100.0 * v[0] / b),
+            _ => pm(v),
+        };
         rows.push((
             format!("learner return ({} episodes, sampled)", e.episodes),
-            pm(e.learner_return),
+            of_best(e.learner_return),
         ));
         rows.push((
             "learner return (deployed action)".into(),
-            pm(e.learner_return_deterministic),
+            of_best(e.learner_return_deterministic),
         ));
         rows.push((
             "guider return (privileged state, sampled)".into(),
-            e.guider_return.map_or("— (no guider)".into(), pm),
+            e.guider_return.map_or("— (no guider)".into(), of_best),
         ));
         rows.push(("environment steps trained".into(), e.env_steps.to_string()));
     }

@@ -214,6 +214,24 @@ impl<'a> TaskRef<'a> {
     }
 }
 
+/// The best undiscounted episode return `task` allows, where it is known
+/// exactly: every cart-pole variant pays 1 a step up to its step limit
+/// (`max_steps`); the memory tasks are scaled by POPGym to 1 at best;
+/// TigerDoor's best learner listens once then guesses (0.9 expected, the
+/// paper's optimum), TigerDoor-alt's is 1. `None` for the other rapier
+/// tasks, whose best return depends on the physics (their tables normalise
+/// by a full-observation teacher instead).
+pub fn best_return(task: &str, max_steps: usize) -> Option<f64> {
+    let (base, _) = physics::Level::split(task);
+    match task {
+        "tigerdoor" => Some(0.9),
+        "tigerdoor-alt" => Some(1.0),
+        _ if memory::is_memory_task(task) => Some(1.0),
+        _ if base == "cartpole" => Some(max_steps as f64),
+        _ => None,
+    }
+}
+
 /// Whether `task` takes an observation-noise override (the rapier tasks do;
 /// the memory tasks fix theirs by level).
 pub fn accepts_noise(task: &str) -> bool {
@@ -270,4 +288,24 @@ pub fn closest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) ->
         .min_by_key(|(d, _)| *d)
         .filter(|(d, _)| *d <= 3)
         .map(|(_, t)| t.to_owned())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn best_returns_are_known_where_the_reward_says_so() {
+        // A cart-pole pays 1 a step: a balanced episode returns its step limit.
+        for task in ["cartpole", "cartpole-stateless", "cartpole-hard"] {
+            let spec = make(task, 1, 0, None).map(|e| e.spec().max_steps);
+            assert_eq!(spec, Some(500), "{task}");
+            assert_eq!(best_return(task, 500), Some(500.0), "{task}");
+        }
+        assert_eq!(best_return("noisy-position-cartpole-hard", 200), Some(1.0));
+        assert_eq!(best_return("repeat-previous-easy", 51), Some(1.0));
+        assert_eq!(best_return("tigerdoor", 2), Some(0.9));
+        assert_eq!(best_return("hopper-hard", 1000), None);
+        assert_eq!(best_return("inverted-double-pendulum", 1000), None);
+    }
 }
