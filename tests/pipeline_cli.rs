@@ -270,6 +270,65 @@ fn pipeline_refuses_a_directory_that_is_not_its_own() {
 }
 
 #[test]
+fn a_gru_learner_is_one_flag_away_and_goes_through_every_stage() {
+    // `--learner gru` on a rapier task: a continuous recurrent controller,
+    // trained, exported, replayed through model and crate, run on the M4F
+    // across an episode boundary, and certified over its hidden-state box.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p");
+    let (code, stdout, err) = gpo(&[
+        "pipeline",
+        "--task",
+        "cartpole-stateless",
+        "--learner",
+        "gru",
+        "--steps",
+        "4096",
+        "--episodes",
+        "2",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{err}");
+    let result = pipeline_json(&out);
+    let mut stages = vec![
+        "train",
+        "evaluate",
+        "export",
+        "rollout",
+        "replay-model",
+        "replay-crate",
+        "certify",
+    ];
+    if support::firmware_available() {
+        stages.push("firmware");
+    }
+    for s in stages {
+        assert_eq!(status(&result, s), "passed", "{s}: {}", stage(&result, s));
+    }
+    let model = gpo_export::model::Model::load(&out.join("controller/model.json")).unwrap();
+    assert!(
+        model.layers.iter().any(|l| l.type_name() == "gru") && model.history.is_none(),
+        "{:?}",
+        model
+            .layers
+            .iter()
+            .map(|l| l.type_name())
+            .collect::<Vec<_>>()
+    );
+    // Certified over every hidden state in [-1, 1]^H, as the certificate says.
+    let cert: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("certificate.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        cert["properties"][0]["hidden_box"],
+        serde_json::json!([-1.0, 1.0]),
+        "{cert}"
+    );
+}
+
+#[test]
 fn discrete_memory_pipeline_runs_firmware_and_explains_the_skipped_certificate() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("p");
