@@ -87,9 +87,15 @@ fn main() {
         wall / 60.0
     )
     .unwrap();
+    // The command as it was given, so a partial re-run names itself.
+    let given = if args.len() > 1 {
+        format!(" -- {}", args[1..].join(" "))
+    } else {
+        String::new()
+    };
     writeln!(
         md,
-        "Regenerate: `cargo run --release --example memory` (hyperparameters: \
+        "Regenerate: `cargo run --release --example memory{given}` (hyperparameters: \
          `TrainConfig::defaults`; `gpo train --task T --algo A --seed S --steps {steps}` trains a run's networks).\n"
     )
     .unwrap();
