@@ -64,13 +64,8 @@ impl History {
     }
 
     /// Window length `k`.
-    pub fn len(&self) -> usize {
+    pub fn window_len(&self) -> usize {
         self.k
-    }
-
-    /// Always false: a window holds at least one observation.
-    pub fn is_empty(&self) -> bool {
-        false
     }
 
     /// Every block of env `e`'s window set to column `e` of `o` (`[O, B]`).
@@ -121,9 +116,13 @@ impl VecEnv for History {
         let mut final_obs = DMatrix::zeros(self.spec.obs_dim, b);
         for e in 0..b {
             if inner.terminated[e] || inner.truncated[e] {
-                let mut w = self.window.clone();
-                Self::push(&mut w, k, d, e, &inner.final_obs);
-                final_obs.column_mut(e).copy_from(&w.column(e));
+                // This env's window shifted once more, ending in the final observation.
+                for r in 0..(k - 1) * d {
+                    final_obs[(r, e)] = self.window[(r + d, e)];
+                }
+                for i in 0..d {
+                    final_obs[((k - 1) * d + i, e)] = inner.final_obs[(i, e)];
+                }
                 self.fill(e, &o);
             } else {
                 Self::push(&mut self.window, k, d, e, &o);
