@@ -396,13 +396,20 @@ fn main() {
         "# Teacher-first baselines against co-training, and GPO's ablations\n"
     )
     .unwrap();
+    // The command as it was given, so a partial re-run names itself.
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let given = if args.is_empty() {
+        String::new()
+    } else {
+        format!(" -- {}", args.join(" "))
+    };
     writeln!(
         md,
         "Learner return at the end of training (mean ± sd (n − 1) over the seeds each section states; 100 sampled episodes per run). \
          `÷ teacher`: learner return over the teacher's mean return on the full-observation task, the paper's \
          normalisation. KL(μ ‖ π) is the mean over the last iteration's batch. Equal env steps for every \
          student; teacher-first rows also spent the teacher's steps.\n\n\
-         Regenerate: `cargo run --release --example teacher` (runs cached in `{CACHE}/`).\n"
+         Regenerate: `cargo run --release --example teacher{given}` (runs cached in `{CACHE}/`).\n"
     )
     .unwrap();
     for (task, _) in tasks.iter().filter(|(t, _)| t != "ablations") {
