@@ -467,7 +467,9 @@ pub(super) fn generate(
         field: "lib.rs".into(),
         message: e.to_string(),
     })?;
-    Ok(wrap_calls(&space_items(&prettyplease::unparse(&parsed))))
+    Ok(wrap_struct_lits(&wrap_calls(&space_items(
+        &prettyplease::unparse(&parsed),
+    ))))
 }
 
 /// rustfmt puts a call's arguments one a line when they take more than 60
@@ -516,19 +518,25 @@ fn split_call(line: &str) -> Option<(&str, &str, Vec<&str>, &str)> {
         return None;
     }
     let inner = body[open + 1..].strip_suffix(')')?;
-    let (mut depth, mut start, mut args) = (0i32, 0usize, Vec::new());
+    let args = split_top_level(inner)?;
+    (!args.is_empty()).then_some((indent, callee, args, tail))
+}
+
+/// `inner` split at its top-level commas, each part trimmed (a trailing
+/// empty part dropped); `None` if a bracket closes that `inner` did not open.
+fn split_top_level(inner: &str) -> Option<Vec<&str>> {
+    let (mut depth, mut start, mut parts) = (0i32, 0usize, Vec::new());
     for (i, c) in inner.char_indices() {
         match c {
             '(' | '[' | '{' => depth += 1,
             ')' | ']' | '}' => {
                 depth -= 1;
-                // The call's own parenthesis closed before the end: not one call.
                 if depth < 0 {
                     return None;
                 }
             }
             ',' if depth == 0 => {
-                args.push(inner[start..i].trim());
+                parts.push(inner[start..i].trim());
                 start = i + 1;
             }
             _ => {}
@@ -539,9 +547,40 @@ fn split_call(line: &str) -> Option<(&str, &str, Vec<&str>, &str)> {
     }
     let last = inner[start..].trim();
     if !last.is_empty() {
-        args.push(last);
+        parts.push(last);
     }
-    (!args.is_empty()).then_some((indent, callee, args, tail))
+    Some(parts)
+}
+
+/// rustfmt lays a struct literal out one field a line when its fields take
+/// more than 18 characters (`struct_lit_width`); prettyplease keeps it on
+/// one line. Do the same to the one literal codegen writes, `Self { … }` in
+/// `Controller::new` (a window, or several GRU states, exceed it).
+fn wrap_struct_lits(code: &str) -> String {
+    let mut out = String::with_capacity(code.len() + 128);
+    for line in code.lines() {
+        let trimmed = line.trim_start();
+        let indent = &line[..line.len() - trimmed.len()];
+        let fields = trimmed
+            .strip_prefix("Self { ")
+            .and_then(|r| r.strip_suffix(" }"))
+            .filter(|inner| inner.chars().count() > 18)
+            .and_then(split_top_level);
+        match fields {
+            Some(fields) if !fields.is_empty() => {
+                out.push_str(&format!("{indent}Self {{\n"));
+                for f in fields {
+                    out.push_str(&format!("{indent}    {f},\n"));
+                }
+                out.push_str(&format!("{indent}}}\n"));
+            }
+            _ => {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+    }
+    out
 }
 
 /// prettyplease separates nothing with blank lines; put one before every
@@ -578,7 +617,18 @@ fn space_items(code: &str) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::wrap_calls;
+    use super::{wrap_calls, wrap_struct_lits};
+
+    #[test]
+    fn struct_literals_break_where_rustfmt_breaks_them() {
+        // 18 characters of fields stay on one line (one GRU state), more go one a line.
+        let keep = "        Self { gru_0: [0.0; 16] }\n";
+        assert_eq!(wrap_struct_lits(keep), keep);
+        assert_eq!(
+            wrap_struct_lits("        Self { window: Window::new(), gru_0: [0.0; 16] }\n"),
+            "        Self {\n            window: Window::new(),\n            gru_0: [0.0; 16],\n        }\n"
+        );
+    }
 
     #[test]
     fn calls_break_where_rustfmt_breaks_them() {
