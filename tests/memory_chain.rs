@@ -42,7 +42,7 @@ fn train_and_export(dir: &Path, task: &str, extra: &[&str]) -> Model {
         s(&dir.join("ctl")),
     ]);
     assert_eq!(code, 0, "{err}");
-    assert!(out.contains("recurrent state"), "{out}");
+    assert!(out.contains("controller state"), "{out}");
     let model = Model::load(&dir.join("ctl/model.json")).unwrap();
     assert!(
         model.layers.iter().any(|l| matches!(l, Layer::Gru { .. })),
