@@ -53,9 +53,10 @@ impl<const KN: usize> Default for Window<KN> {
 /// oldest; with `fresh`, writes `obs` into every block instead. A window
 /// whose length is not a multiple of `obs.len()` (which codegen and the
 /// interpreter never build) gets its trailing values shifted as a block
-/// would be; nothing panics.
+/// would be; nothing panics. Generic so that training's f64 windows
+/// (`gpo_train::env::history`) move the same way as the controller's f32 ones.
 #[inline]
-pub fn push_slice(window: &mut [f32], obs: &[f32], fresh: bool) {
+pub fn push_slice<T: Copy>(window: &mut [T], obs: &[T], fresh: bool) {
     let n = obs.len();
     if n == 0 || window.len() < n {
         return;

@@ -119,9 +119,6 @@ fn write_curves(out: &Path, metrics: &[Point], title: &str) -> Result<()> {
     Ok(())
 }
 
-/// A new run's configuration from the command line (task, algorithm, config
-/// file, overrides); `fallback` is the `(task, algo)` when neither the
-/// command line nor the file names them.
 /// `--learner`: what the learner network is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub(crate) enum LearnerArg {
@@ -143,6 +140,9 @@ impl From<LearnerArg> for Learner {
     }
 }
 
+/// A new run's configuration from the command line (task, algorithm, config
+/// file, overrides); `fallback` is the `(task, algo)` when neither the
+/// command line nor the file names them.
 pub(crate) struct NewRun<'a> {
     pub task: Option<&'a str>,
     pub algo: Option<&'a str>,

@@ -169,7 +169,7 @@ impl Trainer {
         }
         Ok(Trainer {
             memory: agent.memory(cfg.num_envs),
-            dagger: (cfg.algo == Algo::Dagger).then(|| Aggregate::new(0, 0)),
+            dagger: (cfg.algo == Algo::Dagger).then(Aggregate::default),
             adam: Adam::new(cfg.lr),
             running: vec![0.0; cfg.num_envs],
             cfg,

@@ -53,7 +53,7 @@ const DEFAULT_TASK: &str = "cartpole-stateless";
 /// the stacked box exactly. 10⁶ steps (about 30 s on 2 cores): at 5·10⁵ one
 /// seed of five ended at 439/500 in a dip it recovers from (the measured
 /// seeds are in README.md).
-pub(crate) const DEFAULT_CONFIG: &str = "\
+const DEFAULT_CONFIG: &str = "\
 task = \"cartpole-stateless\"
 algo = \"gpo-clip\"
 learner = \"history\"

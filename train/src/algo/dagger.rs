@@ -29,7 +29,7 @@ use crate::optim::Adam;
 use crate::rollout::Rollout;
 
 /// The aggregated dataset: `inputs` `[I, N]` and `targets` `[P, N]`, column `n` one visited step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Aggregate {
     /// Learner-network inputs before normalisation, column-major `[I, N]`.
     #[serde(serialize_with = "as_blob", deserialize_with = "from_blob")]
@@ -37,9 +37,9 @@ pub struct Aggregate {
     /// The teacher's distribution parameters, column-major `[P, N]`.
     #[serde(serialize_with = "as_blob", deserialize_with = "from_blob")]
     pub targets: Vec<f64>,
-    /// `I`.
+    /// `I` (set by the first [`Aggregate::extend`]).
     pub input_dim: usize,
-    /// `P`.
+    /// `P` (likewise).
     pub target_dim: usize,
 }
 
@@ -63,16 +63,6 @@ fn from_blob<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Erro
 }
 
 impl Aggregate {
-    /// An empty dataset of `input_dim`-wide inputs and `target_dim`-wide labels.
-    pub fn new(input_dim: usize, target_dim: usize) -> Self {
-        Aggregate {
-            inputs: vec![],
-            targets: vec![],
-            input_dim,
-            target_dim,
-        }
-    }
-
     /// Visited steps held.
     pub fn len(&self) -> usize {
         self.inputs.len() / self.input_dim.max(1)
@@ -123,7 +113,8 @@ pub fn update<R: Rng + ?Sized>(
         &teacher.params(&r.obs, &r.state),
     );
     let dist = agent.dist;
-    let n = r.obs.ncols().min(data.len());
+    // One rollout's worth a epoch (the dataset holds at least this rollout).
+    let n = r.obs.ncols();
     let mb = (n / cfg.minibatches).max(1);
     let mut stats = UpdateStats::default();
     for _ in 0..cfg.epochs {
@@ -159,7 +150,7 @@ mod tests {
 
     #[test]
     fn the_dataset_keeps_every_column_in_order_and_round_trips() {
-        let mut d = Aggregate::new(2, 1);
+        let mut d = Aggregate::default();
         d.extend(
             &DMatrix::from_column_slice(2, 2, &[1.0, 2.0, 3.0, 4.0]),
             &DMatrix::from_column_slice(1, 2, &[0.5, 0.25]),

@@ -606,7 +606,7 @@ mod tests {
     fn dagger_aggregates_every_visited_state_and_clones_the_teacher_on_them() {
         let (mut agent, cfg, r) = teacher_setup(Algo::Dagger);
         let mut adam = Adam::new(cfg.lr);
-        let mut data = super::super::dagger::Aggregate::new(0, 0);
+        let mut data = super::super::dagger::Aggregate::default();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let n = r.obs.ncols();
         let kl_on_first = |agent: &Agent| {

@@ -1,8 +1,6 @@
 //! Configuration as TOML: a document's keys merged over the defaults, and the defaults printed as a commented document.
 
-use super::{
-    Learner, MemoryNet, TrainConfig, DEFAULT_ALGO, DEFAULT_TASK, MEMORY_NET_DOCS, TRAIN_CONFIG_DOCS,
-};
+use super::{Learner, TrainConfig, DEFAULT_ALGO, DEFAULT_TASK, MEMORY_NET_DOCS, TRAIN_CONFIG_DOCS};
 use crate::algo::Algo;
 use crate::TrainError;
 
@@ -58,40 +56,35 @@ impl TrainConfig {
             .parse()
             .map_err(|e: toml::de::Error| err(e.to_string()))?;
         let mut merged = toml::Table::try_from(base).map_err(|e| err(e.to_string()))?;
-        let learner = overrides.get("learner").and_then(toml::Value::as_str);
-        // One key switches the learner: `learner` brings (or drops) the
-        // sizes of a GRU, and `memory` alone, as written before `learner`
-        // existed, still means a GRU learner. A GRU learner cannot share
-        // the guider's network, so `shared` follows unless given.
-        let gru = match (learner, overrides.contains_key("memory")) {
-            (Some(l), false) => {
-                if l == Learner::Gru.name() {
-                    if !merged.contains_key("memory") {
-                        let small = toml::Value::try_from(MemoryNet::small())
-                            .map_err(|e| err(e.to_string()))?;
-                        merged.insert("memory".into(), small);
-                    }
-                } else {
-                    merged.remove("memory");
-                }
-                l == Learner::Gru.name()
-            }
-            (None, true) => {
-                merged.insert("learner".into(), Learner::Gru.name().into());
-                true
-            }
-            (Some(l), true) => l == Learner::Gru.name(),
-            (None, false) => false,
-        };
-        if gru && !overrides.contains_key("shared") {
-            merged.insert("shared".into(), false.into());
-        }
+        let given = |key: &str| overrides.contains_key(key);
+        let (learner_given, memory_given, shared_given) =
+            (given("learner"), given("memory"), given("shared"));
         for (k, v) in overrides {
             merged.insert(k, v);
         }
-        let cfg: TrainConfig = toml::Value::Table(merged)
+        let mut cfg: TrainConfig = toml::Value::Table(merged)
             .try_into()
             .map_err(|e: toml::de::Error| err(e.to_string()))?;
+        // One key switches the learner: `learner` alone brings (or drops)
+        // the sizes of a GRU as `set_learner` does, keeping what the
+        // document says of `shared` and `history`; `memory` alone, as
+        // written before `learner` existed, still means a GRU learner. A GRU
+        // learner cannot share the guider's network, so `shared` follows
+        // unless given.
+        if learner_given && !memory_given {
+            let (shared, history) = (cfg.shared, cfg.history);
+            cfg.set_learner(cfg.learner_kind(), None);
+            cfg.history = history;
+            if shared_given {
+                cfg.shared = shared;
+            }
+        }
+        if memory_given && !learner_given {
+            cfg.learner = Some(Learner::Gru);
+        }
+        if memory_given && cfg.learner_kind() == Learner::Gru && !shared_given {
+            cfg.shared = false;
+        }
         cfg.validate().map_err(|source| TrainError::InvalidConfig {
             path: path.to_owned(),
             source,

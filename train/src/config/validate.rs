@@ -1,12 +1,9 @@
 //! Range checks that serde cannot express, each a [`ConfigError`] naming the key and its value.
 
 use super::{Learner, TrainConfig};
-
-/// Longest history window: a window of `k` observations multiplies the
-/// first layer's inputs by `k`.
-const MAX_HISTORY: usize = 64;
 use crate::algo::gpo::InnerClip;
 use crate::algo::Algo;
+use gpo_export::model::MAX_HISTORY;
 
 /// A configuration value outside its range: `key = value: what is expected`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

@@ -7,16 +7,17 @@
 //! ever sees is made of observations the task can produce: a certificate
 //! over the box `B^k` of a per-step box `B` covers episode starts too.
 //!
-//! The exported controller keeps the same window in a ring buffer
-//! (`gpo_export::model::Model::history`); this wrapper is the training-time
-//! definition it must agree with. The privileged state `s` is the inner
-//! task's, unchanged.
+//! The window moves by `gpo_runtime::history::push_slice`, the function
+//! the exported controller's `Window` (and the interpreter) use, so
+//! training and deployment cannot disagree on it. The privileged state `s`
+//! is the inner task's, unchanged.
 
 use nalgebra::DMatrix;
 use serde_json::Value;
 
 use super::{decode_slots, encode_slots, EnvSpec, Step, VecEnv};
 use gpo_export::checkpoint::TaskInfo;
+use gpo_runtime::history::push_slice;
 
 /// A [`VecEnv`] that shows the learner its last `k` observations.
 pub struct History {
@@ -58,34 +59,19 @@ impl History {
         };
         let (o, _) = h.inner.observe();
         for e in 0..b {
-            h.fill(e, &o);
+            h.push(e, &o, true);
         }
         h
     }
 
-    /// Window length `k`.
-    pub fn window_len(&self) -> usize {
-        self.k
-    }
-
-    /// Every block of env `e`'s window set to column `e` of `o` (`[O, B]`).
-    fn fill(&mut self, e: usize, o: &DMatrix<f64>) {
-        let d = self.raw.obs_dim;
-        for j in 0..self.k {
-            for i in 0..d {
-                self.window[(j * d + i, e)] = o[(i, e)];
-            }
-        }
-    }
-
-    /// Env `e`'s window shifted one step, with column `e` of `o` as the newest block.
-    fn push(window: &mut DMatrix<f64>, k: usize, d: usize, e: usize, o: &DMatrix<f64>) {
-        for r in 0..(k - 1) * d {
-            window[(r, e)] = window[(r + d, e)];
-        }
-        for i in 0..d {
-            window[((k - 1) * d + i, e)] = o[(i, e)];
-        }
+    /// Shifts column `e` of `o` (`[O, B]`) into env `e`'s window (every
+    /// block with `fresh`, as at an episode start).
+    fn push(&mut self, e: usize, o: &DMatrix<f64>, fresh: bool) {
+        push_slice(
+            self.window.column_mut(e).as_mut_slice(),
+            o.column(e).as_slice(),
+            fresh,
+        );
     }
 }
 
@@ -110,22 +96,21 @@ impl VecEnv for History {
     fn step(&mut self, actions: &DMatrix<f64>) -> Step {
         let inner = self.inner.step(actions);
         let (o, _) = self.inner.observe();
-        let (k, d) = (self.k, self.raw.obs_dim);
         let b = self.inner.num_envs();
         // The window an ended episode would have shown next, for bootstrapping.
         let mut final_obs = DMatrix::zeros(self.spec.obs_dim, b);
         for e in 0..b {
             if inner.terminated[e] || inner.truncated[e] {
-                // This env's window shifted once more, ending in the final observation.
-                for r in 0..(k - 1) * d {
-                    final_obs[(r, e)] = self.window[(r + d, e)];
-                }
-                for i in 0..d {
-                    final_obs[((k - 1) * d + i, e)] = inner.final_obs[(i, e)];
-                }
-                self.fill(e, &o);
+                let mut last = final_obs.column_mut(e);
+                last.copy_from(&self.window.column(e));
+                push_slice(
+                    last.as_mut_slice(),
+                    inner.final_obs.column(e).as_slice(),
+                    false,
+                );
+                self.push(e, &o, true);
             } else {
-                Self::push(&mut self.window, k, d, e, &o);
+                self.push(e, &o, false);
             }
         }
         Step {
