@@ -24,17 +24,14 @@ use std::path::{Path, PathBuf};
 
 use gpo_report::plot::{self, mean_series};
 use gpo_report::stats::{mean_sd_cell, Summary};
-use gpo_train::algo::{Algo, Role};
+use gpo_train::algo::Algo;
 use gpo_train::config::TrainConfig;
 use gpo_train::env::physics::Level;
-use gpo_train::eval::evaluate;
-use gpo_train::trainer::Trainer;
-use serde::{Deserialize, Serialize};
+use support::cache::{Cache, Run};
 
 mod support;
 
 const CACHE: &str = "target/teacher-runs";
-const EVAL_EPISODES: usize = 100;
 const ABLATION_TASK: &str = "cartpole-easy";
 
 /// The comparison: the six teacher-first baselines. The co-training rows
@@ -90,117 +87,6 @@ const ABLATIONS: [(&str, Algo, Option<&str>); 11] = [
     ),
 ];
 
-/// One finished run, as cached.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct Run {
-    task: String,
-    /// Algorithm name, or the ablation's label.
-    label: String,
-    seed: u64,
-    /// Learner return (sampled actions), 100 episodes.
-    learner: f64,
-    /// The guider's, or for teacher-first runs the teacher's.
-    guider: Option<f64>,
-    /// `(env steps, learner return)` at each in-training evaluation.
-    curve: Vec<(f64, f64)>,
-    /// `(env steps, mean KL(μ ‖ π))` every iteration the learner was
-    /// updated: teacher–student for teacher-first runs, guider–learner for GPO.
-    kl: Vec<(f64, f64)>,
-    steps: u64,
-    /// Training seconds (wall).
-    seconds: f64,
-}
-
-fn cache_path(task: &str, label: &str, seed: u64) -> PathBuf {
-    let slug: String = label
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '.' {
-                c
-            } else {
-                '-'
-            }
-        })
-        .collect();
-    PathBuf::from(CACHE)
-        .join(task)
-        .join(slug)
-        .join(format!("seed-{seed}.json"))
-}
-
-fn cached(task: &str, label: &str, seed: u64) -> Option<Run> {
-    let text = std::fs::read_to_string(cache_path(task, label, seed)).ok()?;
-    serde_json::from_str(&text).ok()
-}
-
-fn store(run: &Run) {
-    let path = cache_path(&run.task, &run.label, run.seed);
-    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-    std::fs::write(path, serde_json::to_string(run).unwrap()).unwrap();
-}
-
-/// Trains `cfg` to the end and evaluates it; cached under `(task, label, seed)`.
-fn train(cfg: TrainConfig, label: &str, save: Option<&Path>) -> Run {
-    if let Some(r) = cached(&cfg.task, label, cfg.seed) {
-        if save.is_none_or(|p| p.exists()) {
-            return r;
-        }
-    }
-    let start = std::time::Instant::now();
-    let mut t = Trainer::new(cfg.clone()).unwrap();
-    let (mut curve, mut kl) = (vec![], vec![]);
-    while !t.done() {
-        // ELF's follower iterations measure the follower; the curve follows the deployed explorer.
-        let explorer = t.behaviour() != Role::Follower;
-        let m = t.step();
-        if explorer {
-            kl.push((m.env_steps as f64, m.stats.kl));
-        }
-        if m.iteration % t.cfg.eval_every == 0 {
-            if let Some(l) = m.learner_return {
-                curve.push((m.env_steps as f64, l));
-            }
-        }
-    }
-    let seconds = start.elapsed().as_secs_f64();
-    if let Some(p) = save {
-        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-        t.checkpoint().save(p).unwrap();
-    }
-    let eval = |role| {
-        evaluate(
-            &t.agent,
-            t.cfg.task_ref(),
-            role,
-            EVAL_EPISODES,
-            1_000 + cfg.seed,
-            false,
-        )
-        .map(|r| r.mean)
-    };
-    let run = Run {
-        task: cfg.task.clone(),
-        label: label.to_owned(),
-        seed: cfg.seed,
-        learner: eval(Role::Learner).unwrap(),
-        guider: eval(Role::Guider),
-        curve,
-        kl,
-        steps: t.env_steps(),
-        seconds,
-    };
-    eprintln!(
-        "{} {label} seed {}: learner {:.1} guider {:?} ({:.0} s)",
-        run.task,
-        run.seed,
-        run.learner,
-        run.guider.map(|g| (g * 10.0).round() / 10.0),
-        run.seconds
-    );
-    store(&run);
-    run
-}
-
 /// The teacher of `task`'s system for `seed`: PPO on the full observation,
 /// the student task's budget. Returns the run and its checkpoint.
 fn teacher(task: &str, seed: u64) -> (Run, PathBuf) {
@@ -214,7 +100,7 @@ fn teacher(task: &str, seed: u64) -> (Run, PathBuf) {
         .join(base)
         .join(format!("seed-{seed}"))
         .join("checkpoint.json");
-    (train(cfg, "teacher", Some(&ckpt)), ckpt)
+    (Cache::new(CACHE).train(cfg, "teacher", Some(&ckpt)), ckpt)
 }
 
 fn config(task: &str, algo: Algo, seed: u64, file: Option<&str>) -> TrainConfig {
@@ -366,7 +252,8 @@ fn main() {
                 // A row at the defaults is the comparison's own run (cached under the algorithm's name).
                 let key = if file.is_none() { algo.name() } else { label };
                 for seed in seeds.clone() {
-                    let mut r = train(config(ABLATION_TASK, algo, seed, file), key, None);
+                    let mut r =
+                        Cache::new(CACHE).train(config(ABLATION_TASK, algo, seed, file), key, None);
                     r.label = label.to_owned();
                     ablations.push(r);
                 }
@@ -386,7 +273,7 @@ fn main() {
                 if algo.needs_teacher() {
                     cfg.teacher = Some(ckpt.clone());
                 }
-                runs.push(train(cfg, algo.name(), None));
+                runs.push(Cache::new(CACHE).train(cfg, algo.name(), None));
             }
         }
     }

@@ -1,6 +1,8 @@
 //! Shared by the comparison examples: train one run, evaluate it, and write a task's table and learning-curve plot.
 #![allow(dead_code)]
 
+pub mod cache;
+
 use std::fmt::Write as _;
 use std::path::Path;
 
