@@ -4,7 +4,8 @@
 //! random point): a 32→256→256→8 ReLU net (IBP, linear bounds, LP) and an
 //! 8→64→64→2 tanh net (also LP tightening of the hidden layers). For output 0
 //! it prints each method's width, its ratio to the width seen in 20 000
-//! samples of the f32 runtime (a lower bound on the true width), and its time.
+//! samples of the f32 runtime (a lower bound on the true width), and its time
+//! per call (cheap methods repeated for 0.3 s).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::time::Instant;
@@ -99,10 +100,18 @@ fn run(name: &str, model: &Model, tighten: bool) {
         methods.push(("lp + tightening", only(false, true, true)));
     }
     for (label, opts) in methods {
-        let mut stats = LpStats::default();
+        // Cheap methods repeat until 0.3 s have passed: the time is per call.
         let t = Instant::now();
-        let b = bound(&net, &region, 0, &opts, &mut stats);
-        let secs = t.elapsed().as_secs_f64();
+        let mut reps = 0u32;
+        let (b, stats) = loop {
+            let mut stats = LpStats::default();
+            let b = bound(&net, &region, 0, &opts, &mut stats);
+            reps += 1;
+            if t.elapsed().as_secs_f64() > 0.3 {
+                break (b, stats);
+            }
+        };
+        let ms = 1e3 * t.elapsed().as_secs_f64() / f64::from(reps);
         let w = match label {
             "ibp" => b.ibp.pre_head,
             "crown" => b.crown.unwrap().pre_head,
@@ -110,7 +119,7 @@ fn run(name: &str, model: &Model, tighten: bool) {
         };
         let width = w[1] - w[0];
         println!(
-            "  {label:<16} width {width:>10.4}  {:>8.1}× sampled  {secs:>8.3} s  {} LPs, {} variables, {} constraints",
+            "  {label:<16} width {width:>10.4}  {:>8.1}× sampled  {ms:>10.3} ms  {} LPs, {} variables, {} constraints",
             width / sampled,
             stats.solves,
             stats.variables,

@@ -236,7 +236,7 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
     let mut results = Vec::new();
     for p in &spec.properties {
         let r = certify(&model, p, &spec.options)
-            .with_context(|| format!("{}: the model is invalid", args.model.display()))?;
+            .with_context(|| format!("{}: cannot certify {:?}", args.model.display(), p.name))?;
         let fmt = |b: Option<[f32; 2]>| {
             b.map_or("—".to_string(), |b| format!("[{:.6}, {:.6}]", b[0], b[1]))
         };
@@ -287,7 +287,7 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
     let mut query_results = Vec::new();
     for q in &spec.queries {
         let r = query::check(&model, q, &spec.options)
-            .with_context(|| format!("{}: the model is invalid", args.model.display()))?;
+            .with_context(|| format!("{}: cannot certify {:?}", args.model.display(), q.name))?;
         say!("{}: {} case(s)", q.name, q.cases.len());
         match &r.answer {
             Answer::Unsat { by } => {

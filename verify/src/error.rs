@@ -40,6 +40,9 @@ pub enum VerifyError {
     /// A model is invalid or could not be loaded.
     #[error(transparent)]
     Export(#[from] gpo_export::ExportError),
+    /// A property cannot be posed on its model.
+    #[error(transparent)]
+    Property(#[from] crate::bounds::PropertyError),
     /// A name is not one of those known here (a method, a field, a setting).
     #[error(transparent)]
     Name(#[from] UnknownName),

@@ -19,14 +19,23 @@ use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// The leaky-ReLU and ELU α of the soundness checklist: negative (not
+/// monotone), zero, small, one and above one (leaky ReLU is then concave).
+const ALPHAS: [f32; 5] = [-0.5, 0.0, 0.1, 1.0, 2.0];
+const ACTIVATIONS: usize = 14;
+
 fn activation(i: usize) -> Layer {
-    match i % 7 {
+    match i % ACTIVATIONS {
         0 => Layer::Relu,
-        1 => Layer::LeakyRelu { alpha: 0.1 },
-        2 => Layer::Tanh,
-        3 => Layer::Sigmoid,
-        4 => Layer::Silu,
-        5 => Layer::Elu { alpha: 1.0 },
+        i @ 1..=5 => Layer::LeakyRelu {
+            alpha: ALPHAS[i - 1],
+        },
+        6 => Layer::Tanh,
+        7 => Layer::Sigmoid,
+        8 => Layer::Silu,
+        i @ 9..=13 => Layer::Elu {
+            alpha: ALPHAS[i - 9],
+        },
         _ => Layer::Tanh,
     }
 }
@@ -113,7 +122,7 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
 
     #[test]
-    fn samples_lie_inside_every_method(seed in any::<u64>(), act in 0usize..7, normalize in any::<bool>(),
+    fn samples_lie_inside_every_method(seed in any::<u64>(), act in 0usize..ACTIVATIONS, normalize in any::<bool>(),
                                        tanh_head in any::<bool>(), width in 0.0f64..3.0) {
         let (d, w, a) = (3, 8, 2);
         let m = model(seed, d, w, a, act, normalize, tanh_head);
@@ -152,7 +161,7 @@ proptest! {
     }
 
     #[test]
-    fn bab_never_certifies_a_refuted_property(seed in any::<u64>(), act in 0usize..7) {
+    fn bab_never_certifies_a_refuted_property(seed in any::<u64>(), act in 0usize..ACTIVATIONS) {
         let (d, w, a) = (2, 6, 1);
         let m = model(seed, d, w, a, act, false, true);
         let r = region(seed, d, 2.0);
@@ -183,6 +192,206 @@ proptest! {
             }
         }
     }
+}
+
+/// The f32 corners of a box, and for wide boxes random f32 points inside it.
+fn f32_points(r: &Bounds, rng: &mut ChaCha8Rng, random: usize) -> Vec<Vec<f64>> {
+    let d = r.len();
+    let mut points: Vec<Vec<f64>> = (0..1usize << d)
+        .map(|c| {
+            (0..d)
+                .map(|i| if (c >> i) & 1 == 1 { r.hi[i] } else { r.lo[i] })
+                .collect()
+        })
+        .collect();
+    for _ in 0..random {
+        let x: Vec<f64> = (0..d)
+            .map(|i| f64::from(rng.gen_range(r.lo[i]..=r.hi[i]) as f32))
+            .collect();
+        if x.iter()
+            .enumerate()
+            .all(|(i, v)| *v >= r.lo[i] && *v <= r.hi[i])
+        {
+            points.push(x);
+        }
+    }
+    points
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    // A box one f32 ulp wide on every side, and boxes of ±2¹⁰⁰ (≈ 1.3e30) and
+    // ±2¹²⁷ (where the runtime's sums can overflow f32): every finite bound
+    // holds the runtime's outputs at the f32 points sampled and searched;
+    // a bound that cannot be finite is NaN (unknown), never a wrong number.
+    #[test]
+    fn extreme_boxes_hold_or_say_unknown(seed in any::<u64>(), act in 0usize..ACTIVATIONS,
+                                         kind in 0usize..3, tanh_head in any::<bool>()) {
+        let (d, w, a) = (3, 8, 2);
+        let m = model(seed, d, w, a, act, false, tanh_head);
+        let net = Net::from_model(&m);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let r = match kind {
+            0 => {
+                let lo: Vec<f32> = (0..d).map(|_| rng.gen_range(-2.0f32..2.0)).collect();
+                Bounds {
+                    lo: lo.iter().map(|v| f64::from(*v)).collect(),
+                    hi: lo.iter().map(|v| f64::from(v.next_up())).collect(),
+                }
+            }
+            1 => Bounds { lo: vec![-2f64.powi(100); d], hi: vec![2f64.powi(100); d] },
+            _ => Bounds { lo: vec![-2f64.powi(127); d], hi: vec![2f64.powi(127); d] },
+        };
+        let mut interp = Interpreter::new(&m).unwrap();
+        let points = f32_points(&r, &mut rng, 200);
+        for k in 0..a {
+            let mut stats = LpStats::default();
+            let b = bound(&net, &r, k, &Options::default(), &mut stats);
+            let methods = [Some(b.ibp), b.crown, b.lp.clone().and_then(Result::ok)];
+            for mb in methods.into_iter().flatten() {
+                let [lo, hi] = mb.action;
+                if lo.is_nan() || hi.is_nan() {
+                    continue;
+                }
+                prop_assert!(!mb.pre_head[0].is_nan() && !mb.pre_head[1].is_nan());
+                for x in &points {
+                    let (y, act_k) = run(&mut interp, x, k);
+                    prop_assert!(y >= mb.pre_head[0] && y <= mb.pre_head[1], "pre-head {:?} misses {y} at {x:?}", mb.pre_head);
+                    prop_assert!(act_k >= lo && act_k <= hi, "action [{lo}, {hi}] misses {act_k} at {x:?}");
+                }
+                let mut probe = Probe { interp: &mut interp, k, rows: None, hidden: vec![], evaluations: 0 };
+                let escaped = attack::search(&mut probe, &r, lo, hi, 32, 20, seed);
+                prop_assert!(escaped.is_none(), "search left [{lo}, {hi}]: {escaped:?}");
+            }
+        }
+    }
+}
+
+/// `a = 1e-38·(2x)` is at most 3.5 in exact arithmetic for `|x| ≤ 2¹²⁷`,
+/// but the runtime's `2x` overflows to ∞ there and the head clips ∞ to its
+/// upper end: a certifier that ignored overflow would prove `|a| ≤ 10`.
+/// Ours must not (and on a box where nothing overflows it does prove it).
+#[test]
+fn an_overflowing_sum_is_never_certified() {
+    let mut m = model(0, 1, 2, 1, 0, false, false);
+    m.layers = vec![
+        Layer::Dense {
+            weight: vec![vec![2.0]],
+            bias: vec![0.0],
+        },
+        Layer::Dense {
+            weight: vec![vec![1e-38]],
+            bias: vec![0.0],
+        },
+    ];
+    m.head = ActionHead::GaussianMean {
+        low: vec![-f32::MAX],
+        high: vec![f32::MAX],
+    };
+    let big = 2f64.powi(127);
+    let mut interp = Interpreter::new(&m).unwrap();
+    let (y, a) = run(&mut interp, &[big], 0);
+    assert!(y.is_infinite() && a > 10.0, "the trap is real: {y} {a}");
+    let p = Property {
+        name: "overflow".into(),
+        action: 0,
+        low: -10.0,
+        high: 10.0,
+        obs_low: vec![-big],
+        obs_high: vec![big],
+        required: true,
+    };
+    for (attack, bab) in [(false, false), (false, true), (true, true)] {
+        let opts = Options {
+            attack,
+            bab,
+            max_branches: 50,
+            ..Options::default()
+        };
+        let res = certify(&m, &p, &opts).unwrap();
+        assert!(
+            !matches!(res.status, Status::Certified { .. }),
+            "{attack} {bab}: {:?}",
+            res.status
+        );
+    }
+    let p = Property {
+        obs_low: vec![-1e30],
+        obs_high: vec![1e30],
+        ..p
+    };
+    let res = certify(&m, &p, &Options::default()).unwrap();
+    assert!(
+        matches!(res.status, Status::Certified { .. }),
+        "{:?}",
+        res.status
+    );
+}
+
+/// A property that does not fit its model is a typed error naming the field, not a panic.
+#[test]
+fn a_mismatched_property_is_refused_before_any_work() {
+    let m = model(1, 3, 8, 2, 0, false, true);
+    let good = Property {
+        name: "p".into(),
+        action: 1,
+        low: -1.0,
+        high: 1.0,
+        obs_low: vec![-1.0; 3],
+        obs_high: vec![1.0; 3],
+        required: true,
+    };
+    let cases = [
+        (
+            Property {
+                action: 2,
+                ..good.clone()
+            },
+            "action 2 does not exist (the model has 2)",
+        ),
+        (
+            Property {
+                obs_low: vec![-1.0; 2],
+                ..good.clone()
+            },
+            "obs_low has 2 entries, the model observes 3",
+        ),
+        (
+            Property {
+                obs_high: vec![1.0, f64::NAN, 1.0],
+                ..good.clone()
+            },
+            "obs_high[1] is NaN",
+        ),
+        (
+            Property {
+                low: f32::NEG_INFINITY,
+                ..good.clone()
+            },
+            "low is -inf",
+        ),
+        (
+            Property {
+                low: 2.0,
+                ..good.clone()
+            },
+            "limits is empty (2 > 1)",
+        ),
+        (
+            Property {
+                obs_low: vec![-1.0, 3.0, -1.0],
+                ..good.clone()
+            },
+            "obs box [1] is empty (3 > 1)",
+        ),
+    ];
+    for (p, want) in cases {
+        let e = certify(&m, &p, &Options::default()).unwrap_err();
+        assert!(e.to_string().contains(want), "{e}");
+        assert!(e.to_string().contains("property \"p\""), "{e}");
+    }
+    assert!(certify(&m, &good, &Options::default()).is_ok());
 }
 
 #[test]

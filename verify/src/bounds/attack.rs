@@ -144,7 +144,7 @@ pub fn search(
         .lo
         .iter()
         .zip(&region.hi)
-        .map(|(l, h)| 0.5 * (l + h))
+        .map(|(l, h)| 0.5 * l + 0.5 * h)
         .collect()];
     let corners = if d <= 10 { 1usize << d } else { 64 };
     for c in 0..corners {

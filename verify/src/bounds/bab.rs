@@ -92,7 +92,7 @@ fn split(
         .lo
         .iter()
         .zip(&fr.hi)
-        .map(|(l, h)| 0.5 * (l + h))
+        .map(|(l, h)| 0.5 * l + 0.5 * h)
         .collect();
     let mut best = (0usize, -1.0f64);
     for i in 0..r.len() {
@@ -107,12 +107,7 @@ fn split(
             best = (i, score);
         }
     }
-    let i = best.0;
-    let mid = 0.5 * (r.lo[i] + r.hi[i]);
-    let (mut left, mut right) = (r.clone(), r.clone());
-    left.hi[i] = mid;
-    right.lo[i] = mid;
-    (left, right)
+    r.split(best.0)
 }
 
 #[cfg(test)]

@@ -7,13 +7,15 @@
 //! bound (and the reverse for a negative one); both lines share the slope, so
 //! one pass gives both bounds. Affine maps add their f32 rounding bound with
 //! the coefficient's magnitude. The f64 arithmetic of the pass itself is
-//! covered by a relative margin of 1e-12 on the magnitudes involved.
+//! rounded outward, and the error of its matrix products is charged against
+//! the layers' magnitudes ([`backward`]).
 
 use nalgebra::DMatrix;
 
 use super::ibp::{self, affine_rounding, Bounds};
 use super::net::Op;
 use super::relax::{self, Lines};
+use super::round;
 
 /// Bounds before every operation (as [`super::ibp::propagate`]) and the relaxations used.
 #[derive(Debug, Clone)]
@@ -24,7 +26,23 @@ pub struct Crown {
     pub lines: Vec<Option<Vec<Lines>>>,
 }
 
+fn magnitudes(b: &Bounds) -> Vec<f64> {
+    b.lo.iter()
+        .zip(&b.hi)
+        .map(|(l, h)| l.abs().max(h.abs()))
+        .collect()
+}
+
 /// Lower and upper bounds of `lam · (output of ops[..end])` over the input box.
+///
+/// Invariant, going backwards: for every row `r`, the runtime's value of
+/// `lam₀ᵣ · z_end` lies in `[c_lo[r] + lamᵣ·z, c_hi[r] + lamᵣ·z]` for the
+/// current layer's value `z`, where `lam` is the f64 matrix actually
+/// computed. Every constant is accumulated with outward rounding; the
+/// difference between the exact product (`lam·W`, `lam·k`) and the computed
+/// one is charged at once against the magnitude of `z` known from `bounds`
+/// (γₙ·|lam|·|W|·|z| plus the underflow term for a product of matrices,
+/// 2u·|lam·k|·|z| for a scaling).
 pub fn backward(
     ops: &[Op],
     bounds: &[Bounds],
@@ -34,40 +52,76 @@ pub fn backward(
     let m = lam.nrows();
     let mut lam = lam;
     let (mut c_lo, mut c_hi) = (vec![0.0; m], vec![0.0; m]);
-    let mut mag = vec![0.0f64; m];
+    // Adds one layer's terms to row r: sums to nearest, then the layer's
+    // whole f64 error (sum_error over the terms' magnitudes) and its charge
+    // `e` (a nonnegative sum, so inside the same error), outward.
+    let settle = |lo: &mut f64, hi: &mut f64, s: (f64, f64), mag: f64, e: f64, n: usize| {
+        let e = round::add_up(e, round::sum_error(n, round::add_up(mag, e)));
+        *lo = round::add_dn(*lo, round::add_dn(s.0, -e));
+        *hi = round::add_up(*hi, round::add_up(s.1, e));
+    };
     for (i, op) in ops.iter().enumerate().rev() {
+        let mag = magnitudes(&bounds[i]);
         match op {
             Op::Affine { w, b } => {
                 let delta = affine_rounding(w, b, &bounds[i]);
+                let out = b.len();
+                let g = round::gamma64(out);
+                // Per output o: the runtime's rounding δ_o plus γ·Σᵢ|W_oi|·|z_i|,
+                // what one unit of |lam_ro| can cost; and the underflow of lam·W.
+                let d: Vec<f64> = (0..out)
+                    .map(|o| {
+                        let mut wm = 0.0;
+                        for (c, mc) in mag.iter().enumerate() {
+                            wm += w[(o, c)].abs() * mc;
+                        }
+                        let wm = round::add_up(wm, round::sum_error(mag.len(), wm));
+                        round::add_up(delta[o], round::mul_up(g, wm))
+                    })
+                    .collect();
+                let msum: f64 = mag.iter().sum();
+                let msum = round::add_up(msum, round::sum_error(mag.len(), msum));
+                let under = round::mul_up(round::underflow(out), msum);
                 for r in 0..m {
-                    let mut s = 0.0;
-                    let mut e = 0.0;
-                    for o in 0..b.len() {
+                    let (mut s, mut abs, mut e) = (0.0, 0.0, under);
+                    for o in 0..out {
                         let l = lam[(r, o)];
-                        s += l * b[o];
-                        e += l.abs() * delta[o];
-                        mag[r] += (l * b[o]).abs();
+                        let t = l * b[o];
+                        s += t;
+                        abs += t.abs();
+                        e += l.abs() * d[o];
                     }
-                    c_lo[r] += s - e;
-                    c_hi[r] += s + e;
+                    settle(&mut c_lo[r], &mut c_hi[r], (s, s), abs, e, 2 * out + 1);
                 }
                 lam = &lam * w;
             }
             Op::Act(_) => {
                 let ls = lines[i].as_ref().map_or(&[][..], Vec::as_slice);
                 for r in 0..m {
+                    let (mut lo, mut hi, mut abs, mut e) = (0.0, 0.0, 0.0, 0.0);
                     for (j, ln) in ls.iter().enumerate() {
                         let l = lam[(r, j)];
-                        if l >= 0.0 {
-                            c_hi[r] += l * ln.hi;
-                            c_lo[r] += l * ln.lo;
+                        let (a, b) = if l >= 0.0 {
+                            (l * ln.lo, l * ln.hi)
                         } else {
-                            c_hi[r] += l * ln.lo;
-                            c_lo[r] += l * ln.hi;
-                        }
-                        mag[r] += (l * ln.hi).abs() + (l * ln.lo).abs();
-                        lam[(r, j)] = l * ln.k;
+                            (l * ln.hi, l * ln.lo)
+                        };
+                        lo += a;
+                        hi += b;
+                        abs += a.abs().max(b.abs());
+                        let nl = l * ln.k;
+                        // |l·k − fl(l·k)| ≤ u·|l·k| + η/2 ≤ 2u·|fl(l·k)| + η, times |z_j|.
+                        e += (2.0 * round::U64 * nl.abs() + round::ETA) * mag[j];
+                        lam[(r, j)] = nl;
                     }
+                    settle(
+                        &mut c_lo[r],
+                        &mut c_hi[r],
+                        (lo, hi),
+                        abs,
+                        e,
+                        3 * ls.len() + 3,
+                    );
                 }
             }
         }
@@ -75,16 +129,15 @@ pub fn backward(
     let input = &bounds[0];
     let (mut lo, mut hi) = (c_lo, c_hi);
     for r in 0..m {
+        let (mut s_lo, mut s_hi, mut abs) = (0.0, 0.0, 0.0);
         for i in 0..input.len() {
             let l = lam[(r, i)];
             let (a, b) = (l * input.lo[i], l * input.hi[i]);
-            lo[r] += a.min(b);
-            hi[r] += a.max(b);
-            mag[r] += a.abs().max(b.abs());
+            s_lo += a.min(b);
+            s_hi += a.max(b);
+            abs += a.abs().max(b.abs());
         }
-        let e = 1e-12 * (mag[r] + 1e-300);
-        lo[r] -= e;
-        hi[r] += e;
+        settle(&mut lo[r], &mut hi[r], (s_lo, s_hi), abs, 0.0, input.len());
     }
     (lo, hi)
 }

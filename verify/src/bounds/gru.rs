@@ -12,20 +12,36 @@
 use super::ibp::{affine, Bounds};
 use super::net::{Act, GruCell, U32};
 use super::relax;
+use super::round;
 use nalgebra::DMatrix;
 
+/// The runtime's f32 product of two values in `a` and `b`: the exact
+/// product's range (outward in f64) widened by f32's rounding, `u·|p|`
+/// plus the underflow term of f32 (half its smallest subnormal).
 fn mul(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
-    let p = [a.0 * b.0, a.0 * b.1, a.1 * b.0, a.1 * b.1];
-    let lo = p.iter().copied().fold(f64::INFINITY, f64::min);
-    let hi = p.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let e = U32 * lo.abs().max(hi.abs()) * (1.0 + 1e-12);
-    (lo - e, hi + e)
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (x, y) in [(a.0, b.0), (a.0, b.1), (a.1, b.0), (a.1, b.1)] {
+        lo = lo.min(round::mul_dn(x, y));
+        hi = hi.max(round::mul_up(x, y));
+    }
+    widen(lo, hi)
 }
 
+/// The runtime's f32 sum of two values in `a` and `b`.
 fn add(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
-    let (lo, hi) = (a.0 + b.0, a.1 + b.1);
-    let e = U32 * lo.abs().max(hi.abs()) * (1.0 + 1e-12);
-    (lo - e, hi + e)
+    widen(round::add_dn(a.0, b.0), round::add_up(a.1, b.1))
+}
+
+/// `[lo, hi]` widened by one f32 rounding of a value inside it; NaN in, NaN out.
+fn widen(lo: f64, hi: f64) -> (f64, f64) {
+    let e = round::add_up(
+        round::mul_up(U32, lo.abs().max(hi.abs())),
+        f64::from(f32::from_bits(1)),
+    );
+    if lo.is_nan() || hi.is_nan() {
+        return (f64::NAN, f64::NAN);
+    }
+    (round::add_dn(lo, -e), round::add_up(hi, e))
 }
 
 fn rows(m: &[Vec<f64>], from: usize, to: usize) -> DMatrix<f64> {
@@ -59,8 +75,15 @@ pub fn step(cell: &GruCell, input: &Bounds) -> Bounds {
         let n = relax::range(Act::Tanh, n_pre.0, n_pre.1);
         let one_minus_z = add((1.0, 1.0), (-z.1, -z.0));
         let out = add(mul(one_minus_z, n), mul(z, (-1.0, 1.0)));
-        lo.push(out.0.max(-1.0));
-        hi.push(out.1.min(1.0));
+        // NaN (a gate whose f32 sum could overflow) stays NaN: the box
+        // argument above assumes finite gates.
+        if out.0.is_nan() || out.1.is_nan() {
+            lo.push(f64::NAN);
+            hi.push(f64::NAN);
+        } else {
+            lo.push(out.0.max(-1.0));
+            hi.push(out.1.min(1.0));
+        }
     }
     Bounds { lo, hi }
 }

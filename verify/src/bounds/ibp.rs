@@ -4,6 +4,7 @@ use nalgebra::DMatrix;
 
 use super::net::{gamma, Act, Op};
 use super::relax;
+use super::round;
 
 /// A box `[lo, hi]`.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,6 +43,16 @@ impl Bounds {
         }
     }
 
+    /// The two halves of side `i`, split at its midpoint (computed as
+    /// `lo/2 + hi/2`, which cannot overflow and lies inside the side).
+    pub fn split(&self, i: usize) -> (Bounds, Bounds) {
+        let mid = 0.5 * self.lo[i] + 0.5 * self.hi[i];
+        let (mut left, mut right) = (self.clone(), self.clone());
+        left.hi[i] = mid;
+        right.lo[i] = mid;
+        (left, right)
+    }
+
     /// Dimension.
     pub fn len(&self) -> usize {
         self.lo.len()
@@ -53,9 +64,13 @@ impl Bounds {
     }
 }
 
-/// The f32 rounding bound of each output of `y = W x + b` for `x` in `input`.
+/// The f32 rounding bound of each output of `y = W x + b` for `x` in
+/// `input`, rounded up; NaN where the runtime's sum could overflow f32
+/// (its partial sums reach `(1 + γ)·(|b| + Σ|w|·|x|max)`), so that no bound
+/// built on it certifies anything.
 pub fn affine_rounding(w: &DMatrix<f64>, b: &[f64], input: &Bounds) -> Vec<f64> {
-    let g = gamma(w.ncols() + 1);
+    let n = w.ncols();
+    let g = gamma(n + 1);
     let m: Vec<f64> = input
         .lo
         .iter()
@@ -64,30 +79,43 @@ pub fn affine_rounding(w: &DMatrix<f64>, b: &[f64], input: &Bounds) -> Vec<f64> 
         .collect();
     (0..w.nrows())
         .map(|o| {
-            let s: f64 = (0..w.ncols()).map(|i| w[(o, i)].abs() * m[i]).sum();
-            g * (b[o].abs() + s) * (1.0 + 1e-12)
+            let mut s = b[o].abs();
+            for (i, mi) in m.iter().enumerate() {
+                s += w[(o, i)].abs() * mi;
+            }
+            // s to nearest, then up by its own error bound.
+            let s = round::add_up(s, round::sum_error(n + 1, s));
+            if s.is_nan() || round::mul_up(s, 1.0 + 2.0 * g) >= f64::from(f32::MAX) {
+                return f64::NAN;
+            }
+            round::mul_up(g, s)
         })
         .collect()
 }
 
-/// `W x + b` over a box, widened by the rounding bound.
+/// `W x + b` over a box, widened by the runtime's rounding bound and by the
+/// error of this f64 evaluation itself ([`round::sum_error`]), the last
+/// step rounded outward.
 pub fn affine(w: &DMatrix<f64>, b: &[f64], input: &Bounds) -> Bounds {
+    let n = w.ncols();
     let delta = affine_rounding(w, b, input);
     let (mut lo, mut hi) = (b.to_vec(), b.to_vec());
     for o in 0..w.nrows() {
-        for i in 0..w.ncols() {
+        let mut mag = b[o].abs();
+        for i in 0..n {
             let c = w[(o, i)];
-            if c >= 0.0 {
-                lo[o] += c * input.lo[i];
-                hi[o] += c * input.hi[i];
+            let (a, z) = if c >= 0.0 {
+                (c * input.lo[i], c * input.hi[i])
             } else {
-                lo[o] += c * input.hi[i];
-                hi[o] += c * input.lo[i];
-            }
+                (c * input.hi[i], c * input.lo[i])
+            };
+            lo[o] += a;
+            hi[o] += z;
+            mag += a.abs().max(z.abs());
         }
-        let e = delta[o] + 1e-15 * (lo[o].abs() + hi[o].abs());
-        lo[o] -= e;
-        hi[o] += e;
+        let e = round::add_up(delta[o], round::sum_error(n + 1, mag));
+        lo[o] = round::add_dn(lo[o], -e);
+        hi[o] = round::add_up(hi[o], e);
     }
     Bounds { lo, hi }
 }

@@ -4,14 +4,17 @@
 //! bounds (the input box, then the linear bounds). Constraints: every affine
 //! map as two inequalities that allow its f32 rounding bound; every
 //! activation by its two parallel lines and, for ReLU and LeakyReLU, the exact
-//! lower hull `y ≥ x`, `y ≥ αx` (with the chord above, the triangle). The LP
+//! hull of the convex side: `y ≥ x`, `y ≥ αx` for α ≤ 1 (with the chord
+//! above, the triangle), `y ≤ x`, `y ≤ αx` for α > 1, where leaky ReLU is
+//! `min(x, αx)`. The LP
 //! therefore contains the linear-bounds relaxation and is at least as tight.
 //!
 //! The optimum is never read from the solver's primal value. For
 //! `min qᵀv s.t. Gv ≤ h, lo ≤ v ≤ hi` and any `z ≥ 0` (clarabel's dual,
 //! clipped at 0), `−hᵀz + Σᵢ min(rᵢ·loᵢ, rᵢ·hiᵢ)` with `r = q + Gᵀz` is a
-//! lower bound on the optimum, whatever the solver's accuracy; a relative
-//! margin covers the f64 arithmetic. Every status other than `Solved` is an
+//! lower bound on the optimum, whatever the solver's accuracy; it is
+//! evaluated with outward rounding, and `r`'s own f64 error is charged
+//! against the variable's box. Every status other than `Solved` is an
 //! [`LpError`], never a bound. One solver is kept per LP and only `q` is
 //! updated between objectives (presolve off, which allows data updates).
 
@@ -23,6 +26,7 @@ use clarabel::solver::{
 use super::ibp::{affine_rounding, Bounds};
 use super::net::{Act, Op, U32};
 use super::relax::Lines;
+use super::round;
 
 /// How clarabel stopped, when it did not solve the LP: every status other
 /// than `Solved` is an outcome, and none of them yields a bound.
@@ -146,6 +150,14 @@ impl Lp {
             offsets.push(last + b.len());
         }
         let n = offsets[ops.len() + 1];
+        // A NaN or infinite bound (an overflow upstream) gives no LP.
+        if bounds
+            .iter()
+            .take(ops.len() + 1)
+            .any(|b| b.lo.iter().chain(&b.hi).any(|v| !v.is_finite()))
+        {
+            return Err(LpError::Setup("a variable has a non-finite bound".into()));
+        }
         let (mut lo, mut hi): (Vec<f64>, Vec<f64>) = (Vec::with_capacity(n), Vec::with_capacity(n));
         for b in bounds.iter().take(ops.len() + 1) {
             lo.extend(&b.lo);
@@ -171,8 +183,8 @@ impl Lp {
                                 .map(|c| (xi + c, -w[(o, c)])),
                         );
                         let neg: Vec<(usize, f64)> = row.iter().map(|(c, v)| (*c, -v)).collect();
-                        push(row, b[o] + delta[o]);
-                        push(neg, -b[o] + delta[o]);
+                        push(row, round::add_up(b[o], delta[o]));
+                        push(neg, round::add_up(-b[o], delta[o]));
                     }
                 }
                 Op::Act(f) => {
@@ -189,10 +201,17 @@ impl Lp {
                         };
                         if let Some(a) = alpha {
                             let m = bounds[i].lo[j].abs().max(bounds[i].hi[j].abs());
-                            let e = U32 * m * a.abs();
-                            // y ≥ x and y ≥ αx (the convex lower hull), with α·x's rounding.
-                            push(vec![(x, 1.0), (y, -1.0)], e);
-                            push(vec![(x, a), (y, -1.0)], e);
+                            let e = round::mul_up(round::mul_up(U32, m), a.abs());
+                            if a <= 1.0 {
+                                // max(x, αx), convex: y ≥ x and y ≥ αx (the lower hull),
+                                // with α·x's rounding.
+                                push(vec![(x, 1.0), (y, -1.0)], e);
+                                push(vec![(x, a), (y, -1.0)], e);
+                            } else {
+                                // min(x, αx), concave: y ≤ x and y ≤ αx (the upper hull).
+                                push(vec![(y, 1.0), (x, -1.0)], e);
+                                push(vec![(y, 1.0), (x, -a)], e);
+                            }
                         }
                     }
                 }
@@ -264,24 +283,36 @@ impl Lp {
         if let Some(status) = SolverStatus::of(sol.status) {
             return Err(LpError::Status(status));
         }
-        let z: Vec<f64> = sol.z.iter().map(|v| v.max(0.0)).collect();
-        let (mut bound, mut mag) = (0.0f64, 0.0f64);
+        // Any z ≥ 0 gives a valid bound; NaN from the solver gives NaN (unknown).
+        let z: Vec<f64> = sol
+            .z
+            .iter()
+            .map(|v| if v.is_nan() { f64::NAN } else { v.max(0.0) })
+            .collect();
+        let mut bound = 0.0f64;
         for (zi, hi) in z.iter().zip(&self.h) {
-            bound -= hi * zi;
-            mag += (hi * zi).abs();
+            bound = round::add_dn(bound, round::mul_dn(-hi, *zi));
         }
         for (v, qv) in q.iter().enumerate() {
-            let r = qv + self.g_t[v].iter().map(|(row, g)| g * z[*row]).sum::<f64>();
-            let (a, b) = (r * self.lo[v], r * self.hi[v]);
-            bound += a.min(b);
-            mag += a.abs().max(b.abs())
-                + self.g_t[v]
-                    .iter()
-                    .map(|(row, g)| (g * z[*row]).abs())
-                    .sum::<f64>()
-                    * self.lo[v].abs().max(self.hi[v].abs());
+            // r = q + Gᵀz, computed with error at most γₖ·(|q| + Σ|g·z|) plus
+            // underflow; the exact r's term min(r·lo, r·hi) is then at least
+            // the computed one less that error times max(|lo|, |hi|).
+            let col = &self.g_t[v];
+            let r = qv + col.iter().map(|(row, g)| g * z[*row]).sum::<f64>();
+            let mut size = qv.abs();
+            for (row, g) in col {
+                size = round::add_up(size, round::mul_up(g.abs(), z[*row]));
+            }
+            let err = round::add_up(
+                round::mul_up(round::gamma64(col.len() + 1), size),
+                round::underflow(col.len() + 1),
+            );
+            let (lo, hi) = (self.lo[v], self.hi[v]);
+            let term = round::mul_dn(r, lo).min(round::mul_dn(r, hi));
+            let reach = round::mul_up(err, lo.abs().max(hi.abs()));
+            bound = round::add_dn(bound, round::add_dn(term, -reach));
         }
-        Ok(bound - 1e-10 * (mag + 1e-300))
+        Ok(bound)
     }
 
     /// Rigorous `[min, max]` of output `k` of the last operation.

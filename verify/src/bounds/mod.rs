@@ -21,8 +21,10 @@ pub mod ibp;
 pub mod lp;
 pub mod net;
 pub mod outcome;
+mod property;
 pub mod query;
 pub mod relax;
+pub mod round;
 pub mod spec;
 pub mod vnnlib;
 
@@ -37,6 +39,7 @@ use ibp::Bounds;
 use lp::{Lp, LpStats};
 use net::{Net, Op, Segment};
 pub use outcome::{BabStats, Bounded, MethodBound, PropertyResult, Status};
+pub use property::{Property, PropertyError};
 
 /// Which methods run, and the budgets. Interval bound propagation always
 /// runs: it is nearly free and the other methods intersect with it.
@@ -95,26 +98,6 @@ impl Options {
     }
 }
 
-/// One property: action `k` within `[low, high]` for every observation in the box.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Property {
-    /// Name for reports.
-    pub name: String,
-    /// Action index.
-    pub action: usize,
-    /// Limits.
-    pub low: f32,
-    /// Limits.
-    pub high: f32,
-    /// Observation box, raw units.
-    pub obs_low: Vec<f64>,
-    /// Observation box, raw units.
-    pub obs_high: Vec<f64>,
-    /// Whether a property that is not certified fails the check (exit 1);
-    /// `false` makes it a finding that is reported but does not fail.
-    pub required: bool,
-}
-
 /// The next f32 towards −∞ (`up = false`) or +∞ of a finite `x` (MSRV 1.85 lacks `next_up`).
 fn f32_step(x: f32, up: bool) -> f32 {
     if x == 0.0 {
@@ -149,7 +132,13 @@ fn f32_outward(x: f64, y: f64) -> (f32, f32) {
 /// operation is), but the runtime's tanh is only monotone within its error:
 /// for `x ∈ [a, b]`, `tanh(x) ≥ tanh_exact(a) − ε ≥ tanh(a) − 2ε`, and the
 /// same above, with `ε = TANH_MAX_ERROR`.
+///
+/// A NaN end (a bound that overflowed, or an operation without a value)
+/// means unknown: the interval is `[NaN, NaN]`, inside no limits.
 pub fn head_range(head: &ActionHead, k: usize, lo: f64, hi: f64) -> [f32; 2] {
+    if lo.is_nan() || hi.is_nan() {
+        return [f32::NAN; 2];
+    }
     let (a, b) = f32_outward(lo, hi);
     match head {
         ActionHead::TanhGaussianMean { low, high } => {
@@ -326,17 +315,18 @@ pub fn stacked(p: &Property, k: usize) -> Property {
 /// controller can hold is made of observations from the box (an episode's
 /// start repeats its first one), so no state is over-approximated; the
 /// result states the stacked box, and a counterexample is a whole window.
-pub fn certify(
-    model: &Model,
-    p: &Property,
-    opts: &Options,
-) -> Result<PropertyResult, gpo_export::ModelError> {
+///
+/// The model is validated and the property checked against it before any
+/// bound is computed ([`Property::check`]).
+pub fn certify(model: &Model, p: &Property, opts: &Options) -> crate::Result<PropertyResult> {
+    model.validate()?;
+    p.check(model)?;
     if let Some(k) = model.history {
         return certify(&model.windowed(), &stacked(p, k), opts);
     }
     let start = Instant::now();
-    let net = Net::from_model(model);
     let mut interp = Interpreter::new(model)?;
+    let net = Net::from_model(model);
     let hidden: Vec<usize> = interp.state().iter().map(Vec::len).collect();
     let mut probe = Probe {
         interp: &mut interp,

@@ -13,10 +13,11 @@ use nalgebra::DMatrix;
 /// Unit roundoff of f32.
 pub const U32: f64 = 1.0 / 16_777_216.0;
 
-/// `γ_k`.
+/// `γ_k` of f32, rounded up.
 pub fn gamma(k: usize) -> f64 {
+    // k·u and 1 − k·u are exact in f64 for k < 2²⁴.
     let ku = k as f64 * U32;
-    ku / (1.0 - ku)
+    super::round::up(ku / (1.0 - ku))
 }
 
 /// An elementwise activation (or the normaliser's clip).
@@ -92,29 +93,6 @@ impl Act {
                 }
             }
             Act::Clip(c) => f64::from(u8::from(x.abs() < c)),
-        }
-    }
-
-    /// Kinks of a piecewise-linear activation, `None` for a smooth one.
-    pub fn breakpoints(self) -> Option<Vec<f64>> {
-        match self {
-            Act::Relu | Act::LeakyRelu(_) => Some(vec![0.0]),
-            Act::Clip(c) => Some(vec![-c, c]),
-            _ => None,
-        }
-    }
-
-    /// `max |f''|` (for ELU, the Lipschitz constant of `f'`), for the grid slack of smooth activations.
-    pub fn curvature(self) -> f64 {
-        match self {
-            // 4/(3√3) = 0.7698…
-            Act::Tanh => 0.7699,
-            // √3/18 = 0.0962…
-            Act::Sigmoid => 0.0963,
-            // silu''(0) = 0.5 is the largest magnitude.
-            Act::Silu => 0.5001,
-            Act::Elu(a) => a.abs(),
-            _ => 0.0,
         }
     }
 

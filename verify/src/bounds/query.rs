@@ -242,7 +242,8 @@ pub fn rows_net(model: &Model, clause: &[Ineq]) -> Net {
 /// Whether row bounds `[lo, hi]` (with slack) make a clause impossible.
 fn refuted(clause: &[Ineq], b: &[[f64; 2]], slack: &[f64]) -> Option<usize> {
     clause.iter().zip(b).zip(slack).position(|((q, r), s)| {
-        let lo = r[0] - s;
+        // Rounded down, so that a lower end at the threshold is not lifted past it.
+        let lo = super::round::add_dn(r[0], -s);
         if q.strict {
             lo >= 0.0
         } else {
@@ -458,10 +459,7 @@ pub fn check(
                     rel(*a).total_cmp(&rel(*b))
                 })
                 .unwrap_or(0);
-            let mid = 0.5 * (r.lo[i] + r.hi[i]);
-            let (mut left, mut right) = (r.clone(), r);
-            left.hi[i] = mid;
-            right.lo[i] = mid;
+            let (left, right) = r.split(i);
             stack.push((left, depth + 1));
             stack.push((right, depth + 1));
         }

@@ -1,18 +1,15 @@
 //! Sound interval ranges and linear relaxations of one activation on `[l, u]`, f32 evaluation error included.
 //!
 //! The relaxation is a pair of parallel lines `k·x + c_lo ≤ f(x) ≤ k·x + c_hi`
-//! with `k` the chord slope. The offsets are the exact extrema of
-//! `g = f − k·x` on `[l, u]`: at the kinks and ends for piecewise-linear
-//! activations; where a smooth `f` is convex or concave on `[l, u]`, the
-//! chord and the tangent of slope `k` (the usual CROWN pair; the tangent point
-//! solves `f' = k` by bisection); across an inflection, the extrema over a
-//! grid of `N` points plus `h²/8·max|f''|` (at an interior extremum `g' = 0`,
-//! and the nearest grid point is within `h/2`).
+//! with `k` the chord slope. The offsets are sound extrema of `g = f − k·x`
+//! on `[l, u]`, found piece by piece: every activation splits the line at
+//! its kinks and inflections into pieces where it is linear, convex or
+//! concave (whatever its parameter: leaky ReLU's α may be negative or above
+//! 1, ELU's kink at 0 is a split point), and on a convex piece the minimum
+//! is bounded by the supporting line at the tangent point (the usual CROWN
+//! pair: chord and tangent). No sampling, so no grid slack to get wrong.
 
 use super::net::Act;
-
-/// Grid points for smooth activations.
-const N: usize = 256;
 
 /// `k·x + lo ≤ f(x) ≤ k·x + hi` on the interval it was made for.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,108 +22,177 @@ pub struct Lines {
     pub hi: f64,
 }
 
-/// `Some(true)` if `f` is convex on `[l, u]`, `Some(false)` if concave, `None` if neither (or unknown).
-fn convexity(f: Act, l: f64, u: f64) -> Option<bool> {
+/// What `f` is between two consecutive split points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Shape {
+    Linear,
+    Convex,
+    Concave,
+    /// A sliver around an inflection known only to a bracket, with a bound
+    /// on `|f'|` there.
+    Sliver(f64),
+}
+
+/// SiLU's inflections `x·tanh(x/2) = 2` lie at `±2.39935728…`, inside these brackets.
+const SILU_INFLECTION: (f64, f64) = (2.3993, 2.3994);
+
+/// `f`'s pieces on the real line: up to four split points (increasing; the
+/// count is the third value) and the shape of each of the pieces they make.
+/// Kinks are split points, so every piece is smooth with a known sign of
+/// `f''`. (Arrays, not vectors: this runs once per neuron per bound.)
+fn pieces(f: Act) -> ([f64; 4], [Shape; 5], usize) {
+    use Shape::{Concave, Convex, Linear, Sliver};
+    let inf = f64::INFINITY;
     match f {
-        Act::Tanh | Act::Sigmoid => {
-            if u <= 0.0 {
-                Some(true)
-            } else if l >= 0.0 {
-                Some(false)
-            } else {
-                None
-            }
-        }
-        // f'' = α·eˣ below 0 and 0 above; the kink at 0 is convex iff α ≤ 1.
-        Act::Elu(a) if a > 0.0 && (a <= 1.0 || u <= 0.0 || l >= 0.0) => Some(true),
-        // Inflections where x·tanh(x/2) = 2, at ±2.39936…
+        Act::Relu | Act::LeakyRelu(_) => ([0.0, inf, inf, inf], [Linear; 5], 1),
+        Act::Clip(c) => ([-c, c, inf, inf], [Linear; 5], 2),
+        Act::Tanh | Act::Sigmoid => (
+            [0.0, inf, inf, inf],
+            [Convex, Concave, Linear, Linear, Linear],
+            1,
+        ),
         Act::Silu => {
-            if l >= -2.399 && u <= 2.399 {
-                Some(true)
-            } else if l >= 2.4 || u <= -2.4 {
-                Some(false)
-            } else {
-                None
-            }
+            let (a, b) = SILU_INFLECTION;
+            // |silu'| ≤ 1.0999 everywhere.
+            (
+                [-b, -a, a, b],
+                [Concave, Sliver(1.1), Convex, Sliver(1.1), Concave],
+                4,
+            )
         }
-        _ => None,
+        // α(eˣ − 1) has f'' = α·eˣ: convex for α > 0, concave for α < 0;
+        // the kink at 0 is a split point whatever α is.
+        Act::Elu(a) => {
+            let left = if a > 0.0 {
+                Convex
+            } else if a < 0.0 {
+                Concave
+            } else {
+                Linear
+            };
+            (
+                [0.0, inf, inf, inf],
+                [left, Linear, Linear, Linear, Linear],
+                1,
+            )
+        }
     }
 }
 
-/// Where `f' = k` on `[l, u]`, for `f'` monotone there (bisection).
-fn tangent_point(f: Act, k: f64, l: f64, u: f64, increasing: bool) -> f64 {
-    let (mut a, mut b) = (l, u);
+/// Where `f' = k` on `[a, b]` for `f'` monotone there (bisection); an end if none.
+fn tangent_point(f: Act, k: f64, a: f64, b: f64, increasing: bool) -> f64 {
+    let (mut lo, mut hi) = (a, b);
     for _ in 0..200 {
-        let m = 0.5 * (a + b);
-        if (f.df(m) < k) == increasing {
-            a = m;
-        } else {
-            b = m;
+        let m = 0.5 * lo + 0.5 * hi;
+        if m <= lo || m >= hi {
+            break;
         }
-        if b - a <= 1e-15 * (a.abs() + b.abs()).max(1e-300) {
+        if (f.df(m) < k) == increasing {
+            lo = m;
+        } else {
+            hi = m;
+        }
+    }
+    0.5 * lo + 0.5 * hi
+}
+
+/// A bound on the f64 evaluation error of `g(x) = f(x) − k·x` for `|x| ≤ m`
+/// (std's `exp`, `tanh` are within a few ulps; every activation here has
+/// `|f(x)| ≤ (1 + |α|)(1 + |x|)`).
+fn eval_slack(f: Act, k: f64, m: f64) -> f64 {
+    let a = match f {
+        Act::LeakyRelu(a) | Act::Elu(a) => a.abs(),
+        Act::Clip(c) => c,
+        _ => 0.0,
+    };
+    1e-14 * (1.0 + a) * (1.0 + m) * (1.0 + k.abs())
+}
+
+/// Sound extrema of `g(x) = f(x) − k·x` on `[l, u]`, from `f`'s pieces:
+/// at the ends and split points always; inside a convex (concave) piece
+/// the minimum (maximum) is bounded below (above) by the supporting line at
+/// the tangent point `x̃`, `g(x̃) + g'(x̃)·(y − x̃)`, whatever the accuracy
+/// of `x̃`; the slope's own f64 error is charged over the piece's width.
+fn extrema(f: Act, k: f64, l: f64, u: f64) -> (f64, f64) {
+    let g = |x: f64| f.f(x) - k * x;
+    let (points, shapes, count) = pieces(f);
+    let mut lo = g(l).min(g(u));
+    let mut hi = g(l).max(g(u));
+    let mut a = l;
+    for (i, shape) in shapes.iter().enumerate().take(count + 1) {
+        let b = points[..count]
+            .get(i)
+            .copied()
+            .unwrap_or(f64::INFINITY)
+            .min(u);
+        if b > a {
+            let (ga, gb) = (g(a), g(b));
+            lo = lo.min(ga).min(gb);
+            hi = hi.max(ga).max(gb);
+            let w = b - a;
+            match *shape {
+                Shape::Linear => {}
+                Shape::Convex | Shape::Concave => {
+                    let convex = *shape == Shape::Convex;
+                    // g' is monotone on the piece: where it has no zero inside,
+                    // the extremum is at an end and no bisection is needed.
+                    let (sa, sb) = (f.df(a) - k, f.df(b) - k);
+                    let x = if (sa >= 0.0) == convex && (sb >= 0.0) == convex {
+                        a
+                    } else if (sa <= 0.0) == convex && (sb <= 0.0) == convex {
+                        b
+                    } else {
+                        tangent_point(f, k, a, b, convex)
+                    };
+                    let s = f.df(x) - k;
+                    let se = 1e-13 * (1.0 + k.abs() + f.df(x).abs());
+                    let (to_a, to_b) = (s * (a - x), s * (b - x));
+                    if convex {
+                        lo = lo.min(g(x) + to_a.min(to_b) - se * w);
+                    } else {
+                        hi = hi.max(g(x) + to_a.max(to_b) + se * w);
+                    }
+                }
+                Shape::Sliver(df) => {
+                    let reach = (df + k.abs()) * w * 0.5;
+                    lo = lo.min(ga.min(gb) - reach);
+                    hi = hi.max(ga.max(gb) + reach);
+                }
+            }
+        }
+        a = a.max(b);
+        if a >= u {
             break;
         }
     }
-    0.5 * (a + b)
+    let e = eval_slack(f, k, l.abs().max(u.abs()));
+    (lo - e, hi + e)
 }
 
-/// Extrema of `g(x) = f(x) − k·x` on `[l, u]`, sound (widened where sampled).
-fn extrema(f: Act, k: f64, l: f64, u: f64) -> (f64, f64) {
-    let g = |x: f64| f.f(x) - k * x;
-    let (mut lo, mut hi) = (g(l).min(g(u)), g(l).max(g(u)));
-    if let Some(points) = f.breakpoints() {
-        for p in points.into_iter().filter(|p| *p > l && *p < u) {
-            lo = lo.min(g(p));
-            hi = hi.max(g(p));
-        }
-        return (lo, hi);
-    }
-    // Convex (concave) f: g's maximum (minimum) is at an end; the other
-    // extremum is where f' = k, the tangent point, found to ~1e-15.
-    if let Some(convex) = convexity(f, l, u) {
-        let x = tangent_point(f, k, l, u, convex);
-        let v = g(x);
-        let slack = 1e-12 * (v.abs() + k.abs() * x.abs() + 1.0);
-        return if convex {
-            (lo.min(v) - slack, hi)
-        } else {
-            (lo, hi.max(v) + slack)
-        };
-    }
-    let h = (u - l) / (N - 1) as f64;
-    for i in 1..N - 1 {
-        let v = g(l + h * i as f64);
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    let slack = h * h / 8.0 * f.curvature();
-    (lo - slack, hi + slack)
-}
-
-/// Rounding of the f64 evaluations themselves (a few ulps of the magnitudes involved).
-fn f64_slack(f: Act, l: f64, u: f64) -> f64 {
-    let m = l
-        .abs()
-        .max(u.abs())
-        .max(f.f(l).abs())
-        .max(f.f(u).abs())
-        .max(1.0);
-    m * 1e-14
-}
-
-/// The range of the runtime's `f` over `[l, u]`.
+/// The range of the runtime's `f` over `[l, u]`: `[f(l), f(u)]` for a
+/// non-decreasing `f`, else the extrema over every piece (SiLU, and leaky
+/// ReLU or ELU with α < 0, which are not monotone), widened by the
+/// runtime's f32 error; NaN where the runtime's
+/// value could overflow f32.
 pub fn range(f: Act, l: f64, u: f64) -> (f64, f64) {
-    // Every exact activation but SiLU is monotone: its range is [f(l), f(u)];
-    // the runtime's is within f32_error of it.
-    let (lo, hi) = if f == Act::Silu {
-        extrema(f, 0.0, l, u)
-    } else {
-        (f.f(l), f.f(u))
+    if l.is_nan() || u.is_nan() {
+        return (f64::NAN, f64::NAN);
+    }
+    let monotone = match f {
+        Act::LeakyRelu(a) | Act::Elu(a) => a >= 0.0,
+        Act::Silu => false,
+        Act::Relu | Act::Tanh | Act::Sigmoid | Act::Clip(_) => true,
     };
-    let e = f.f32_error(l, u, lo, hi) + f64_slack(f, l, u);
+    let (lo, hi) = if monotone {
+        let e = eval_slack(f, 0.0, l.abs().max(u.abs()));
+        (f.f(l) - e, f.f(u) + e)
+    } else {
+        extrema(f, 0.0, l, u)
+    };
+    let e = f.f32_error(l, u, lo, hi);
     let (mut lo, mut hi) = (lo - e, hi + e);
-    // Monotone activations: the exact range is [f(l), f(u)]; keep what the
-    // runtime can produce (saturated tanh and sigmoid stay inside ±1 and [0, 1]).
+    // What the runtime can produce: saturated tanh and sigmoid stay inside
+    // ±1 and [0, 1] (checked over every f32 by gpo-runtime).
     match f {
         Act::Tanh => {
             lo = lo.max(-1.0);
@@ -138,19 +204,25 @@ pub fn range(f: Act, l: f64, u: f64) -> (f64, f64) {
         }
         _ => {}
     }
+    if lo.abs().max(hi.abs()) >= f64::from(f32::MAX) {
+        return (f64::NAN, f64::NAN);
+    }
     (lo, hi)
 }
 
 /// Parallel lines bounding the runtime's `f` on `[l, u]`.
 pub fn lines(f: Act, l: f64, u: f64) -> Lines {
-    if u - l <= 1e-12 * l.abs().max(u.abs()).max(1.0) {
-        let (lo, hi) = range(f, l, u);
-        return Lines { k: 0.0, lo, hi };
+    let (ylo, yhi) = range(f, l, u);
+    if u - l <= 1e-12 * l.abs().max(u.abs()).max(1.0) || ylo.is_nan() {
+        return Lines {
+            k: 0.0,
+            lo: ylo,
+            hi: yhi,
+        };
     }
     let k = (f.f(u) - f.f(l)) / (u - l);
     let (lo, hi) = extrema(f, k, l, u);
-    let (ylo, yhi) = range(f, l, u);
-    let e = f.f32_error(l, u, ylo, yhi) + f64_slack(f, l, u);
+    let e = f.f32_error(l, u, ylo, yhi);
     Lines {
         k,
         lo: lo - e,
@@ -164,21 +236,31 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    // Parameters exactly representable in f32, as they are in a model.
-    const ACTS: [Act; 7] = [
+    // Parameters exactly representable in f32, as they are in a model: the
+    // leaky-ReLU and ELU α of the soundness checklist (−0.5, 0, 0.1, 1, 2).
+    const ALPHAS: [f64; 5] = [-0.5, 0.0, 0.10000000149011612, 1.0, 2.0];
+    const ACTS: [Act; 15] = [
         Act::Relu,
-        Act::LeakyRelu(0.009999999776482582),
+        Act::LeakyRelu(ALPHAS[0]),
+        Act::LeakyRelu(ALPHAS[1]),
+        Act::LeakyRelu(ALPHAS[2]),
+        Act::LeakyRelu(ALPHAS[3]),
+        Act::LeakyRelu(ALPHAS[4]),
         Act::Tanh,
         Act::Sigmoid,
         Act::Silu,
-        Act::Elu(1.0),
+        Act::Elu(ALPHAS[0]),
+        Act::Elu(ALPHAS[1]),
+        Act::Elu(ALPHAS[2]),
+        Act::Elu(ALPHAS[3]),
+        Act::Elu(ALPHAS[4]),
         Act::Clip(2.0),
     ];
 
     proptest! {
         // Every f32 runtime value on a dense sample lies between the lines and inside the range.
         #[test]
-        fn lines_and_range_hold_for_the_runtime(which in 0usize..7, a in -12.0f64..12.0, w in 0.0f64..15.0) {
+        fn lines_and_range_hold_for_the_runtime(which in 0usize..15, a in -12.0f64..12.0, w in 0.0f64..15.0) {
             let f = ACTS[which];
             let (l, u) = (a, a + w);
             let r = range(f, l, u);
@@ -206,6 +288,39 @@ mod tests {
             Act::Elu(a) => A::Elu(a as f32).apply(x),
             Act::Clip(c) => gpo_runtime::normalize::clip(x, -c as f32, c as f32),
         }
+    }
+
+    #[test]
+    fn kinks_and_non_convex_hulls_are_respected() {
+        // ELU α = 2 on [−1, 1]: the kink at 0 is concave; the upper line must pass over elu(0) = 0.
+        let lin = lines(Act::Elu(2.0), -1.0, 1.0);
+        assert!(lin.hi >= 0.0, "{lin:?}");
+        // Leaky ReLU α = 2 is min(x, 2x): on [−1, 1] the chord (slope 1.5) lies below.
+        let lin = lines(Act::LeakyRelu(2.0), -1.0, 1.0);
+        for x in [-1.0, -0.5, 0.0, 0.5, 1.0] {
+            let y = Act::LeakyRelu(2.0).f(x);
+            assert!(
+                lin.k * x + lin.lo <= y && y <= lin.k * x + lin.hi,
+                "{x}: {lin:?}"
+            );
+        }
+        // Leaky ReLU α = −0.5 is not monotone: its range on [−2, 1] is [0, 1], not [f(−2), f(1)] = [1, 1].
+        let (lo, hi) = range(Act::LeakyRelu(-0.5), -2.0, 1.0);
+        assert!(lo <= 0.0 && hi >= 1.0 && lo > -1e-6, "[{lo}, {hi}]");
+        // ELU α = −0.5 on [−3, 2]: the left piece rises to α(e⁻³ − 1) > 0 at −3.
+        let (lo, hi) = range(Act::Elu(-0.5), -3.0, 2.0);
+        assert!(lo <= 0.0 && hi >= 2.0, "[{lo}, {hi}]");
+        // A value past f32's range is no bound at all.
+        assert!(range(Act::LeakyRelu(2.0), -2e38, 0.0).0.is_nan());
+        assert!(!range(Act::LeakyRelu(2.0), -1e38, 0.0).0.is_nan());
+    }
+
+    #[test]
+    fn silu_inflections_lie_in_their_brackets() {
+        // silu'' ∝ 2 + x(1 − 2σ(x)) changes sign inside (a, b) and (−b, −a).
+        let s = |x: f64| 2.0 + x * (1.0 - 2.0 / (1.0 + (-x).exp()));
+        let (a, b) = SILU_INFLECTION;
+        assert!(s(a) > 0.0 && s(b) < 0.0 && s(-a) > 0.0 && s(-b) < 0.0);
     }
 
     #[test]

@@ -1,0 +1,136 @@
+//! A bound property (action `k` within limits over an observation box) and its check against the model it is posed on.
+
+use gpo_export::model::Model;
+use serde::Serialize;
+
+/// One property: action `k` within `[low, high]` for every observation in the box.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Property {
+    /// Name for reports.
+    pub name: String,
+    /// Action index (an index into the head's input: a continuous action,
+    /// or a logit of a categorical head).
+    pub action: usize,
+    /// Limits.
+    pub low: f32,
+    /// Limits.
+    pub high: f32,
+    /// Observation box, raw units, one entry per observation (not per window slot).
+    pub obs_low: Vec<f64>,
+    /// Observation box, raw units.
+    pub obs_high: Vec<f64>,
+    /// Whether a property that is not certified fails the check (exit 1);
+    /// `false` makes it a finding that is reported but does not fail.
+    pub required: bool,
+}
+
+/// Why a property cannot be posed on a model. Each names the property, the
+/// field and the value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PropertyError {
+    /// `action` is not an output of the model.
+    #[error("property {property:?}: action {action} does not exist (the model has {actions})")]
+    Action {
+        /// The property's name.
+        property: String,
+        /// The index given.
+        action: usize,
+        /// How many the model has.
+        actions: usize,
+    },
+    /// A box side has the wrong length.
+    #[error("property {property:?}: {field} has {len} entries, the model observes {expected}")]
+    Length {
+        /// The property's name.
+        property: String,
+        /// `obs_low` or `obs_high`.
+        field: &'static str,
+        /// Entries given.
+        len: usize,
+        /// The model's `obs_dim`.
+        expected: usize,
+    },
+    /// A value is NaN or infinite.
+    #[error("property {property:?}: {field} is {value}, which is not a finite number")]
+    NotFinite {
+        /// The property's name.
+        property: String,
+        /// The field and entry, e.g. `obs_low[2]`.
+        field: String,
+        /// The value.
+        value: f64,
+    },
+    /// An interval is empty.
+    #[error("property {property:?}: {field} is empty ({low} > {high})")]
+    Empty {
+        /// The property's name.
+        property: String,
+        /// `limits` or `obs box [i]`.
+        field: String,
+        /// Its lower end.
+        low: f64,
+        /// Its upper end.
+        high: f64,
+    },
+}
+
+impl Property {
+    /// Checks this property against `model`: the action exists, the box has
+    /// one finite, non-empty side per observation and the limits are finite
+    /// and ordered. Everything a bound method indexes or divides by is
+    /// checked here, so none of them can panic on a property.
+    pub fn check(&self, model: &Model) -> Result<(), PropertyError> {
+        let property = || self.name.clone();
+        let actions = model.head.input_dim();
+        if self.action >= actions {
+            return Err(PropertyError::Action {
+                property: property(),
+                action: self.action,
+                actions,
+            });
+        }
+        for (field, v) in [("obs_low", &self.obs_low), ("obs_high", &self.obs_high)] {
+            if v.len() != model.obs_dim {
+                return Err(PropertyError::Length {
+                    property: property(),
+                    field,
+                    len: v.len(),
+                    expected: model.obs_dim,
+                });
+            }
+            if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                return Err(PropertyError::NotFinite {
+                    property: property(),
+                    field: format!("{field}[{i}]"),
+                    value: *x,
+                });
+            }
+        }
+        for (field, x) in [("low", self.low), ("high", self.high)] {
+            if !x.is_finite() {
+                return Err(PropertyError::NotFinite {
+                    property: property(),
+                    field: field.into(),
+                    value: f64::from(x),
+                });
+            }
+        }
+        if self.low > self.high {
+            return Err(PropertyError::Empty {
+                property: property(),
+                field: "limits".into(),
+                low: f64::from(self.low),
+                high: f64::from(self.high),
+            });
+        }
+        if let Some(i) = (0..model.obs_dim).find(|&i| self.obs_low[i] > self.obs_high[i]) {
+            return Err(PropertyError::Empty {
+                property: property(),
+                field: format!("obs box [{i}]"),
+                low: self.obs_low[i],
+                high: self.obs_high[i],
+            });
+        }
+        Ok(())
+    }
+}
