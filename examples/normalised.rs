@@ -59,13 +59,16 @@ const ALGOS: [Algo; 6] = [
 /// their final return, and evaluation episodes cost as much as training ones.
 const STUDENT_EVAL_EVERY: u64 = 25;
 
-/// Env steps of every run on `base` (teacher and students alike).
+/// Env steps of every run on `base` (teacher and students alike): where a
+/// 3·10⁶-step `ppo` run on the full observation (seed 0, 2026-12-17) had
+/// flattened: cartpole 500 from 2.7·10⁵, inverted-double-pendulum ≈ 9300
+/// from 4·10⁵, hopper ≈ 1000 and walker2d ≈ 1000 (noisy, no gain after
+/// 6·10⁵), swimmer 290 at 6·10⁵ and 305 at 3·10⁶, reacher −7.3 at 10⁶ and
+/// −6.0 at 3·10⁶ (hence its longer budget).
 fn budget(base: &str) -> u64 {
     match base {
         "reacher" => 1_500_000,
-        "cartpole" => 1_000_000,
-        "inverted-double-pendulum" => 1_000_000,
-        _ => 2_000_000,
+        _ => 1_000_000,
     }
 }
 
