@@ -55,6 +55,7 @@ fn net(sizes: &[usize], act: &Layer, seed: u64) -> Model {
         obs_names: vec![],
         action_names: vec![],
         history: None,
+        normalisation: None,
     }
 }
 

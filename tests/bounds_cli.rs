@@ -116,7 +116,7 @@ fn certifies_and_refutes_a_trained_policy() {
             "--methods",
             m,
         ]);
-        assert!(code == 0 || code == 1, "{out}\n{err}");
+        assert!(matches!(code, 0 | 1 | 3), "{out}\n{err}");
         assert!(out.contains(shown), "--methods {m}: {out}");
     }
 
@@ -167,6 +167,22 @@ fn certifies_and_refutes_a_trained_policy() {
             "the counterexample lies in the box"
         );
     }
+
+    // The same limits with neither the search nor branch and bound: nothing
+    // refutes them and IBP alone cannot prove them, so the answer is unknown,
+    // with its own exit code (3), not a violation's (1).
+    let (code, out, err) = gpo(&[
+        "verify",
+        "bounds",
+        "--model",
+        p(&model_path),
+        "--spec",
+        p(&tight),
+        "--methods",
+        "ibp",
+    ]);
+    assert_eq!(code, 3, "{out}\n{err}");
+    assert!(out.contains("UNKNOWN"), "{out}");
 
     // Bad specs exit 2 and name the field.
     for (body, field) in [

@@ -30,10 +30,10 @@ fn status(result: &Value, name: &str) -> String {
 fn continuous_pipeline_runs_every_stage_and_reports() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("p");
+    // The README's first command as it is: the built-in run, trained in full,
+    // so that its behavioural certificate has a controller worth certifying.
     let (code, stdout, err) = gpo(&[
         "pipeline",
-        "--steps",
-        "20000",
         "--episodes",
         "2",
         "--quiet",
@@ -156,7 +156,21 @@ fn continuous_pipeline_runs_every_stage_and_reports() {
         .iter()
         .filter(|c| c["required"] == true)
         .collect();
-    assert_eq!(required.len(), 1);
+    // The limits (which the tanh head keeps by construction, and the summary
+    // says so) and the falling pole (which only a controller that balances keeps).
+    assert_eq!(required.len(), 2, "{required:?}");
+    assert_eq!(required[0]["by_construction"], true);
+    assert_eq!(required[1]["name"], "falling pole: push toward -x");
+    assert_eq!(required[1]["by_construction"], false);
+    assert!(
+        required[1]["status"]
+            .as_str()
+            .unwrap()
+            .starts_with("certified"),
+        "{:?}",
+        required[1]
+    );
+    assert!(stdout.contains("holds by construction"), "{stdout}");
     // Certified over the window: the logged box once per slot (4 × 2 values).
     let cert: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("certificate.json")).unwrap())
@@ -202,11 +216,47 @@ fn continuous_pipeline_runs_every_stage_and_reports() {
         "--methods",
         "ibp",
     ]);
-    assert!(code == 0 || code == 1, "{err}");
+    assert!(matches!(code, 0 | 1 | 3), "{err}");
+
+    // The same spec fails a controller with the wrong sign: the falling pole
+    // is refuted with a window where the flipped controller pushes toward +x,
+    // while the limits still hold (by construction).
+    let mut flipped = gpo_export::model::Model::load(&out.join("controller/model.json")).unwrap();
+    match flipped.layers.last_mut() {
+        Some(gpo_export::network::Layer::Dense { weight, bias }) => {
+            weight.iter_mut().flatten().for_each(|w| *w = -*w);
+            bias.iter_mut().for_each(|b| *b = -*b);
+        }
+        other => panic!("the last layer is {other:?}"),
+    }
+    let flipped_path = out.join("flipped.json");
+    std::fs::write(&flipped_path, serde_json::to_string(&flipped).unwrap()).unwrap();
+    let (code, stdout, err) = gpo(&[
+        "verify",
+        "bounds",
+        "--model",
+        flipped_path.to_str().unwrap(),
+        "--spec",
+        out.join("spec.toml").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{stdout}\n{err}");
+    let falling = stdout
+        .split("falling pole: push toward -x")
+        .nth(1)
+        .unwrap_or_else(|| panic!("{stdout}"));
+    assert!(falling.contains("VIOLATED"), "{stdout}");
+    assert!(
+        stdout.contains("action 0 within the actuator limits"),
+        "{stdout}"
+    );
 
     // A second pipeline into the same directory replaces the first's output …
+    // (on cart-pole with noise, whose falling-pole property is only a
+    // finding: 2048 steps do not train a controller that balances).
     let (code, _, err) = gpo(&[
         "pipeline",
+        "--task",
+        "cartpole-hard",
         "--steps",
         "2048",
         "--episodes",
@@ -373,6 +423,8 @@ fn missing_qemu_skips_the_firmware_stage_with_the_install_command() {
     let o = Command::new(env!("CARGO_BIN_EXE_gpo"))
         .args([
             "pipeline",
+            "--task",
+            "cartpole-hard",
             "--steps",
             "2048",
             "--episodes",
@@ -401,6 +453,8 @@ fn an_interrupted_pipeline_resumes_where_training_stopped() {
     let mut child = Command::new(env!("CARGO_BIN_EXE_gpo"))
         .args([
             "pipeline",
+            "--task",
+            "cartpole-hard",
             "--steps",
             "61440",
             "--episodes",

@@ -10,6 +10,12 @@ fn s(p: &std::path::Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// The value of `(NAME value)` in a VNN-COMP result file.
+fn result_value(text: &str, name: &str) -> f32 {
+    let at = text.find(&format!("({name} ")).unwrap() + name.len() + 2;
+    text[at..].split(')').next().unwrap().parse().unwrap()
+}
+
 #[test]
 fn vnnlib_on_an_imported_nnet_answers_sat_with_a_real_counterexample_and_unsat() {
     let dir = tempfile::tempdir().unwrap();
@@ -23,8 +29,28 @@ fn vnnlib_on_an_imported_nnet_answers_sat_with_a_real_counterexample_and_unsat()
     ]);
     assert_eq!(code, 0, "{err}");
 
+    // The import records the normalisation it folded in, and a VNNLIB
+    // property's units are then a stated choice, never a guess.
+    let imported = Model::load(&model).unwrap();
+    let n = imported.normalisation.clone().unwrap();
+    assert_eq!(
+        (n.input_mean.clone(), n.output_range),
+        (vec![0.0, 0.25, -0.5], 4.0)
+    );
     let result = dir.path().join("result.txt");
     let sat = support::fixture("vnnlib/small_sat.vnnlib");
+    let (code, _, err) = support::gpo(&[
+        "verify",
+        "bounds",
+        "--model",
+        s(&model),
+        "--vnnlib",
+        s(&sat),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--units normalised or --units raw"), "{err}");
+    // In normalised units the property is about the network without its
+    // normalisation (what VNN-COMP's ONNX files hold); a witness replays there.
     let (code, out, err) = support::gpo(&[
         "verify",
         "bounds",
@@ -32,6 +58,33 @@ fn vnnlib_on_an_imported_nnet_answers_sat_with_a_real_counterexample_and_unsat()
         s(&model),
         "--vnnlib",
         s(&sat),
+        "--units",
+        "normalised",
+        "--result",
+        s(&result),
+    ]);
+    assert!(code == 0 || code == 1, "{out}{err}");
+    assert!(out.contains("in normalised units"), "{out}");
+    let text = std::fs::read_to_string(&result).unwrap();
+    if text.starts_with("sat") {
+        let value = |name: &str| result_value(&text, name);
+        let y = Interpreter::new(&imported.normalised().unwrap())
+            .unwrap()
+            .act(&[value("X_0"), value("X_1"), value("X_2")])
+            .unwrap()
+            .to_vec();
+        assert_eq!(y, vec![value("Y_0"), value("Y_1")], "{text}");
+    }
+    // These fixtures are written in raw units.
+    let (code, out, err) = support::gpo(&[
+        "verify",
+        "bounds",
+        "--model",
+        s(&model),
+        "--vnnlib",
+        s(&sat),
+        "--units",
+        "raw",
         "--result",
         s(&result),
     ]);
@@ -40,10 +93,7 @@ fn vnnlib_on_an_imported_nnet_answers_sat_with_a_real_counterexample_and_unsat()
     // VNN-COMP's result file: parse X_i, re-run, check Y_0 ≤ Y_1 in the corner.
     let text = std::fs::read_to_string(&result).unwrap();
     assert!(text.starts_with("sat\n"), "{text}");
-    let value = |name: &str| -> f32 {
-        let at = text.find(&format!("({name} ")).unwrap() + name.len() + 2;
-        text[at..].split(')').next().unwrap().parse().unwrap()
-    };
+    let value = |name: &str| result_value(&text, name);
     let x = [value("X_0"), value("X_1"), value("X_2")];
     assert!(
         (0.5..=1.0).contains(&x[0])
@@ -66,6 +116,8 @@ fn vnnlib_on_an_imported_nnet_answers_sat_with_a_real_counterexample_and_unsat()
         s(&model),
         "--vnnlib",
         s(&unsat),
+        "--units",
+        "raw",
         "--result",
         s(&result),
     ]);
@@ -80,10 +132,15 @@ fn vnnlib_on_an_imported_nnet_answers_sat_with_a_real_counterexample_and_unsat()
         s(&unsat),
         "--model",
         s(&model),
+        "--units",
+        "raw",
         "--out",
         s(&spec),
     ]);
     assert_eq!(code, 0, "{err}");
+    assert!(std::fs::read_to_string(&spec)
+        .unwrap()
+        .contains("units = \"raw\"\n"));
     let cert = dir.path().join("cert.json");
     let (code, out, err) = support::gpo(&[
         "verify",
@@ -111,6 +168,8 @@ fn vnnlib_on_an_imported_nnet_answers_sat_with_a_real_counterexample_and_unsat()
         s(&model),
         "--vnnlib",
         s(&bad),
+        "--units",
+        "raw",
     ]);
     assert_ne!(code, 0);
     assert!(

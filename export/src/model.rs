@@ -168,6 +168,36 @@ pub struct Model {
     /// rather than run it on one observation.)
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub history: Option<usize>,
+    /// The normalisation an import folded into `layers` (`gpo import nnet`):
+    /// the model reads raw units, but a benchmark's properties (VNN-COMP's
+    /// ACAS Xu) are written in its normalised units. Recorded so that a
+    /// property's units are a choice (`--units`), never a guess.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normalisation: Option<Normalisation>,
+}
+
+/// A benchmark's normalisation folded into a model's layers: the first
+/// layer is the input's `(x − mean)/range` (a `normalize` layer), and unless
+/// the output scaling is `(0, 1)` the last is the output's `y·range + mean`
+/// (a diagonal `dense` layer).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Normalisation {
+    /// Input means, `[obs_dim]`.
+    pub input_mean: Vec<f32>,
+    /// Input ranges, `[obs_dim]`.
+    pub input_range: Vec<f32>,
+    /// Output mean.
+    pub output_mean: f32,
+    /// Output range.
+    pub output_range: f32,
+}
+
+impl Normalisation {
+    /// Whether the output scaling is a layer of its own (not the identity).
+    pub fn scales_output(&self) -> bool {
+        self.output_mean != 0.0 || self.output_range != 1.0
+    }
 }
 
 /// Longest history window a model may declare.
@@ -219,7 +249,26 @@ impl Model {
             obs_names: Vec::new(),
             action_names: Vec::new(),
             history: None,
+            normalisation: None,
         }
+    }
+
+    /// The network in its benchmark's normalised units: this model without
+    /// the recorded input normalisation (its first layer) and output scaling
+    /// (its last, if any), so a property written in those units is posed on
+    /// the network the benchmark defines. `None` if nothing is recorded.
+    pub fn normalised(&self) -> Option<Model> {
+        let n = self.normalisation.as_ref()?;
+        let mut m = self.clone();
+        m.normalisation = None;
+        if n.scales_output() {
+            m.layers.pop();
+        }
+        if !m.layers.is_empty() {
+            m.layers.remove(0);
+        }
+        m.provenance.algo = format!("{} (normalised units)", self.provenance.algo);
+        Some(m)
     }
 
     /// This model reading a window of the last `k` observations (`k > 1`),
@@ -275,6 +324,30 @@ impl Model {
                         "a window holds 2..={MAX_HISTORY} observations (leave it out for one)"
                     ),
                 });
+            }
+        }
+        if let Some(n) = &self.normalisation {
+            let bad = |reason: String| ModelError::InvalidValue {
+                field: "normalisation".into(),
+                value: format!("{n:?}"),
+                reason,
+            };
+            if n.input_mean.len() != self.obs_dim || n.input_range.len() != self.obs_dim {
+                return Err(bad(format!(
+                    "needs {} input means and ranges",
+                    self.obs_dim
+                )));
+            }
+            if !matches!(self.layers.first(), Some(Layer::Normalize { .. })) {
+                return Err(bad(
+                    "the first layer must be the input's normalize layer".into()
+                ));
+            }
+            let last_dense = matches!(self.layers.last(), Some(Layer::Dense { .. }));
+            if n.scales_output() && (self.layers.len() < 2 || !last_dense) {
+                return Err(bad(
+                    "the last layer must be the output's scaling (dense)".into()
+                ));
             }
         }
         let input = self.input_dim();
@@ -368,6 +441,43 @@ mod tests {
                 high: vec![1.0],
             },
         )
+    }
+
+    #[test]
+    fn a_recorded_normalisation_must_match_the_layers_and_comes_off_as_a_view() {
+        let mut m = model_with(vec![0.5, -0.25]);
+        m.normalisation = Some(Normalisation {
+            input_mean: vec![0.0, 1.0],
+            input_range: vec![2.0, 4.0],
+            output_mean: 0.0,
+            output_range: 1.0,
+        });
+        // The first layer is not the normalisation it claims.
+        let e = m.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("normalisation") && e.contains("normalize layer"),
+            "{e}"
+        );
+        m.layers.insert(
+            0,
+            Layer::Normalize {
+                mean: vec![0.0, 1.0],
+                inv_std: vec![0.5, 0.25],
+                clip: None,
+            },
+        );
+        m.validate().unwrap();
+        let view = m.normalised().unwrap();
+        assert_eq!(view.layers.len(), 1);
+        assert!(matches!(view.layers[0], Layer::Dense { .. }));
+        assert_eq!(view.normalisation, None);
+        view.validate().unwrap();
+        // Nothing recorded, no view; and the key stays out of the file.
+        let plain = model_with(vec![1.0]);
+        assert!(plain.normalised().is_none());
+        assert!(!String::from_utf8(plain.to_bytes().unwrap())
+            .unwrap()
+            .contains("normalisation"));
     }
 
     proptest! {

@@ -9,13 +9,15 @@
 //! the f32 reciprocal of the range), the output's `y·range + mean` a diagonal
 //! dense layer, which is exact. The format clamps inputs to `[min, max]`
 //! before normalising; a model does not, so that box is returned for the spec
-//! instead (verification stays inside it).
+//! instead (verification stays inside it). Both scalings are recorded in the
+//! model's `normalisation`, so that a property in the benchmark's normalised
+//! units can be posed on the network without them ([`Model::normalised`]).
 
 use std::path::Path;
 
 use sha2::{Digest, Sha256};
 
-use crate::model::{ActionHead, Model, Provenance};
+use crate::model::{ActionHead, Model, Normalisation, Provenance};
 use crate::network::Layer;
 use crate::onnx::ImportError;
 
@@ -152,7 +154,7 @@ pub fn parse(text: &str, path: &Path, sha256: &str) -> Result<(Model, NnetBox), 
             bias: vec![out_mean; outputs],
         });
     }
-    let model = Model::new(
+    let mut model = Model::new(
         Provenance {
             checkpoint_sha256: sha256.into(),
             task: "imported".into(),
@@ -164,6 +166,13 @@ pub fn parse(text: &str, path: &Path, sha256: &str) -> Result<(Model, NnetBox), 
         net,
         ActionHead::Identity { outputs },
     );
+    // What was folded in, so a property's units are a stated choice.
+    model.normalisation = Some(Normalisation {
+        input_mean: f(&mean[..inputs]),
+        input_range: f(&range[..inputs]),
+        output_mean: out_mean,
+        output_range: out_range,
+    });
     model.validate().map_err(|source| ImportError::Invalid {
         path: path.to_path_buf(),
         source,

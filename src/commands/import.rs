@@ -99,6 +99,10 @@ pub struct VnnlibArgs {
     /// Where to write spec.toml.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
+    /// The units the property is written in (recorded in spec.toml). Required for a model that
+    /// records a folded normalisation (`gpo import nnet`).
+    #[arg(long, value_name = "UNITS")]
+    units: Option<super::verify::UnitsArg>,
     /// Replace FILE if it exists.
     #[arg(long)]
     force: bool,
@@ -191,14 +195,19 @@ fn nnet_cmd(a: &NnetArgs) -> Result<ExitCode> {
         bx.low,
         bx.high
     );
+    say!(
+        "its normalisation is folded into the layers and recorded in model.json; a VNNLIB property needs --units normalised (the benchmark's units, as VNN-COMP's ACAS Xu) or --units raw"
+    );
     say!("wrote {}", a.out.display());
     Ok(ExitCode::SUCCESS)
 }
 
 fn vnnlib_cmd(a: &VnnlibArgs) -> Result<ExitCode> {
-    let model = Model::load(&a.model)?;
+    let file_model = Model::load(&a.model)?;
+    let units = a.units.map(super::verify::UnitsArg::units);
+    let model = vnnlib::model_in_units(&file_model, units, &a.property)?;
     let query = vnnlib::load(&a.property, &model)?;
-    let text = vnnlib::to_spec_toml(&query);
+    let text = vnnlib::to_spec_toml(&query, units);
     gpo_export::output::write_file(&a.out, text.as_bytes(), a.force)?;
     say!(
         "{}: {} case(s) (an input box and the output clause that is unsafe on it) → {}",

@@ -8,6 +8,7 @@ use clap::{Args, Subcommand};
 
 use gpo_export::model::Model;
 use gpo_verify::bounds::certificate::Certificate;
+use gpo_verify::bounds::decimal::exact;
 use gpo_verify::bounds::query::{self, Answer};
 use gpo_verify::bounds::{certify, spec, vnnlib, Status};
 use gpo_verify::log::ros2::{read_ros2, JointField, Selection};
@@ -21,6 +22,11 @@ pub enum VerifyCommand {
     /// Replay a log's observations through a controller and compare its actions with the log's.
     Replay(ReplayArgs),
     /// Prove that actions stay within their limits for every observation in a box (spec.toml).
+    ///
+    /// Exit codes: 0 every required property certified (a VNNLIB query:
+    /// unsat); 1 one of them refuted by a counterexample re-run on the
+    /// interpreter (sat); 3 none refuted but one left unknown (the budget ran
+    /// out, or a bound could not be finite); 2 bad input.
     Bounds(BoundsArgs),
 }
 
@@ -44,6 +50,10 @@ pub struct BoundsArgs {
     /// With --vnnlib: write VNN-COMP's result file (`sat` and the counterexample, `unsat`, `unknown`).
     #[arg(long, value_name = "FILE", requires = "vnnlib")]
     result: Option<PathBuf>,
+    /// With --vnnlib: the units the property is written in. Required for a model that records a
+    /// folded normalisation (`gpo import nnet`): `normalised` poses it on the network without it.
+    #[arg(long, value_name = "UNITS", requires = "vnnlib")]
+    units: Option<UnitsArg>,
     /// Methods to run, overriding the spec's `options.methods` (any of ibp, crown, lp, lp-tighten, bab, attack).
     #[arg(long, value_name = "LIST", value_delimiter = ',')]
     methods: Option<Vec<String>>,
@@ -213,19 +223,32 @@ fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
 }
 
 fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
-    let model = Model::load(&args.model)?;
+    let file_model = Model::load(&args.model)?;
     let (mut spec, spec_path) = match (&args.spec, &args.vnnlib) {
-        (Some(s), _) => (spec::load(s, &model)?, s),
-        (None, Some(v)) => (
-            spec::Spec {
-                options: gpo_verify::bounds::Options::default(),
-                properties: vec![],
-                queries: vec![vnnlib::load(v, &model)?],
-            },
-            v,
-        ),
+        (Some(s), _) => (spec::load(s, &file_model)?, s),
+        (None, Some(v)) => {
+            let units = args.units.map(UnitsArg::units);
+            let model = vnnlib::model_in_units(&file_model, units, v)?;
+            (
+                spec::Spec {
+                    options: gpo_verify::bounds::Options::default(),
+                    properties: vec![],
+                    queries: vec![vnnlib::load(v, &model)?],
+                    units: units.or(Some(vnnlib::Units::Raw)),
+                },
+                v,
+            )
+        }
         (None, None) => bail!("give --spec or --vnnlib"),
     };
+    // The spec's units pick the network its properties speak of.
+    let model = match spec.units {
+        Some(u) => vnnlib::model_in_units(&file_model, Some(u), spec_path)?,
+        None => file_model.clone(),
+    };
+    if spec.units == Some(vnnlib::Units::Normalised) {
+        say!("in normalised units: the network without its recorded input normalisation and output scaling");
+    }
     if let Some(m) = &args.methods {
         spec.options = spec
             .options
@@ -266,11 +289,11 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
             Status::Certified { by } => say!("  CERTIFIED by {by} ({:.2} s)", r.seconds),
             Status::Violated { counterexample: c } => say!(
                 "  VIOLATED: obs {:?}{} gives action {} ({:.2} s)",
-                c.obs,
+                exact(&c.obs),
                 if c.hidden.is_empty() {
                     String::new()
                 } else {
-                    format!(" with hidden state {:?}", c.hidden)
+                    format!(" with hidden state {:?}", exact_nested(&c.hidden))
                 },
                 c.action,
                 r.seconds
@@ -302,11 +325,11 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
             Answer::Sat { witness: w } => say!(
                 "  sat: VIOLATED in case {}: obs {:?}{} gives y = {:?} ({:.2} s)",
                 w.case,
-                w.obs,
+                exact(&w.obs),
                 if w.hidden.is_empty() {
                     String::new()
                 } else {
-                    format!(" with hidden state {:?}", w.hidden)
+                    format!(" with hidden state {:?}", exact_nested(&w.hidden))
                 },
                 w.y,
                 r.seconds
@@ -355,10 +378,40 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
     say!("{ok} of {n} properties certified");
     Ok(if cert.all_certified {
         ExitCode::SUCCESS
-    } else {
+    } else if cert.any_violated() {
         ExitCode::from(1)
+    } else {
+        ExitCode::from(UNKNOWN_EXIT)
     })
 }
+
+/// `--units`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum UnitsArg {
+    /// The model's own units (raw observations).
+    Raw,
+    /// The benchmark's normalised units, undone by the model's recorded normalisation.
+    Normalised,
+}
+
+impl UnitsArg {
+    /// The library's value.
+    pub fn units(self) -> vnnlib::Units {
+        match self {
+            UnitsArg::Raw => vnnlib::Units::Raw,
+            UnitsArg::Normalised => vnnlib::Units::Normalised,
+        }
+    }
+}
+
+/// Hidden states as exact decimals (see `gpo_verify::bounds::decimal`).
+fn exact_nested(h: &[Vec<f32>]) -> Vec<Vec<f64>> {
+    h.iter().map(|r| exact(r)).collect()
+}
+
+/// `gpo verify bounds`'s exit code when nothing required was refuted but
+/// something was left unknown (the budget ran out, or a bound was NaN).
+pub const UNKNOWN_EXIT: u8 = 3;
 
 /// Prints the report, writes the requested files, and picks the exit code.
 fn finish(report: &Report, json: Option<&PathBuf>, junit: Option<&PathBuf>) -> Result<ExitCode> {

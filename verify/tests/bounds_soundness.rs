@@ -97,6 +97,7 @@ fn model(
         obs_names: vec![],
         action_names: vec![],
         history: None,
+        normalisation: None,
     }
 }
 

@@ -320,7 +320,7 @@ fn vnnlib_boxes_disjunctions_and_linear_outputs() {
         "{text}"
     );
     // The spec.toml form reads back to the same query.
-    let toml_text = vnnlib::to_spec_toml(&q);
+    let toml_text = vnnlib::to_spec_toml(&q, None);
     let dir = tempfile_dir();
     let spec = dir.join("spec.toml");
     std::fs::write(&spec, toml_text).unwrap();

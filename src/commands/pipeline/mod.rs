@@ -33,6 +33,7 @@ use gpo_export::freeze;
 use gpo_export::report::ExportReport;
 use gpo_train::algo::Algo;
 use gpo_train::env;
+use gpo_train::env::physics::{cartpole, Level};
 use gpo_verify::bounds::certificate::Certificate;
 use gpo_verify::bounds::derive::Derivation;
 use gpo_verify::bounds::{certify, spec, Status};
@@ -158,6 +159,10 @@ pub struct ProvenRange {
     pub status: String,
     /// Whether the property is required (the actuator limits) or a finding.
     pub required: bool,
+    /// Whether it holds whatever the network computes: the head clamps or
+    /// squashes the action inside these limits, so its certificate says
+    /// nothing about the controller.
+    pub by_construction: bool,
 }
 
 /// Every figure the pipeline reports (`pipeline.json`).
@@ -506,9 +511,16 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
     stages.end("firmware", t, status);
 
     // 8. Certify.
-    stages.begin("derive a spec and certify the action limits");
+    stages.begin(
+        "derive a spec (the action limits, and the task's behaviour where known) and certify it",
+    );
     let t = Instant::now();
-    let status = certify_stage(args, &out, &model, &task, &mut result)?;
+    // The learner's noise: the config's override, else the task variant's.
+    let noise = trainer
+        .cfg
+        .noise
+        .unwrap_or_else(|| Level::split(&task).1.noise());
+    let status = certify_stage(args, &out, &model, (&task, noise), &mut result)?;
     stages.end("certify", t, status);
 
     result.stages = stages.done;
@@ -531,12 +543,14 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
 }
 
 /// Writes `spec.toml` (actuator limits from the task, the logged box plus
-/// the margin), certifies it and records the proven ranges.
+/// the margin, and for cart-pole the falling-pole property), certifies it
+/// and records the proven ranges. `(task, noise)`: the task and the
+/// learner's observation noise σ.
 fn certify_stage(
     args: &PipelineArgs,
     out: &Path,
     model: &gpo_export::model::Model,
-    task: &str,
+    (task, noise): (&str, f64),
     result: &mut PipelineResult,
 ) -> Result<StageStatus> {
     let sim = env::make(task, 1, 0, None).with_context(|| format!("unknown task {task:?}"))?;
@@ -548,7 +562,7 @@ fn certify_stage(
             ))
         }
     };
-    let spec_text = gpo_verify::bounds::derive::actuator_spec(&Derivation {
+    let mut spec_text = gpo_verify::bounds::derive::actuator_spec(&Derivation {
         task,
         low: &low,
         high: &high,
@@ -557,6 +571,10 @@ fn certify_stage(
         saturation: args.saturation,
         time_limit_s: 30.0,
     })?;
+    let (base, level) = Level::split(task);
+    if base == "cartpole" {
+        spec_text += &falling_pole(model, level == Level::Full, noise, low[0]);
+    }
     let spec_path = out.join("spec.toml");
     std::fs::write(&spec_path, &spec_text)
         .with_context(|| format!("writing {}", spec_path.display()))?;
@@ -580,14 +598,22 @@ fn certify_stage(
                 } else {
                     "obs"
                 },
-                counterexample.obs,
+                gpo_verify::bounds::decimal::exact(&counterexample.obs),
                 counterexample.action
             ),
             Status::Unknown { reason } => format!("unknown: {reason}"),
         };
+        let by_construction = saturates_inside(&model.head, p);
         eprintln!(
-            "    {}: {status}; proven range [{:.4}, {:.4}]",
-            p.name, bound[0], bound[1]
+            "    {}: {status}{}; proven range [{:.4}, {:.4}]",
+            p.name,
+            if by_construction {
+                " (holds by construction: the head saturates inside these limits)"
+            } else {
+                ""
+            },
+            bound[0],
+            bound[1]
         );
         if required && !matches!(r.status, Status::Certified { .. }) {
             failed.push(format!("{}: {status}", p.name));
@@ -599,6 +625,7 @@ fn certify_stage(
             bound,
             status,
             required,
+            by_construction,
         });
         results.push(r);
     }
@@ -618,4 +645,57 @@ fn certify_stage(
     } else {
         StageStatus::Failed(failed.join("; "))
     })
+}
+
+/// Cart-pole's behavioural property: over [`cartpole::falling_box`] in the
+/// learner's layout (its window for a history learner), the force pushes
+/// toward −x. Required where the learner can see the fall (no noise, no
+/// hidden state that the certificate ranges over); otherwise a finding.
+fn falling_pole(model: &gpo_export::model::Model, full: bool, noise: f64, low: f32) -> String {
+    let k = model.history.unwrap_or(1);
+    let (lo, hi) = cartpole::falling_box(full, k);
+    let recurrent = model
+        .layers
+        .iter()
+        .any(|l| matches!(l, gpo_export::network::Layer::Gru { .. }));
+    let required = noise == 0.0 && !recurrent;
+    let mut why = String::from(
+        "The pole leans to theta ~ 0.11 rad (its top toward -x) and falls further:\n\
+         only a push toward -x can catch it, so a controller that balances answers\n\
+         with force <= 0, and one with the wrong sign does not.",
+    );
+    if k > 1 && !full {
+        why.push_str("\nA window box (oldest step first): theta grows 0.01 rad a step.");
+    }
+    if !required {
+        why.push_str(if recurrent {
+            "\nA finding only: a GRU's certificate ranges over every hidden state."
+        } else {
+            "\nA finding only: the learner sees theta through noise."
+        });
+    }
+    gpo_verify::bounds::derive::box_property(
+        "falling pole: push toward -x",
+        0,
+        [f64::from(low), 0.0],
+        (&lo, &hi),
+        required,
+        &why,
+    )
+}
+
+/// Whether the head keeps action `p.action` inside `p`'s limits whatever
+/// its input: a squashing or clamping head whose own limits lie inside.
+fn saturates_inside(
+    head: &gpo_export::model::ActionHead,
+    p: &gpo_verify::bounds::Property,
+) -> bool {
+    use gpo_export::model::ActionHead;
+    match head {
+        ActionHead::TanhGaussianMean { low, high } | ActionHead::GaussianMean { low, high } => {
+            low.get(p.action).is_some_and(|l| *l >= p.low)
+                && high.get(p.action).is_some_and(|h| *h <= p.high)
+        }
+        ActionHead::CategoricalArgmax { .. } | ActionHead::Identity { .. } => false,
+    }
 }

@@ -120,12 +120,17 @@ pub fn summary_table(r: &PipelineResult) -> String {
         rows.push((
             c.name.clone(),
             format!(
-                "{}{}; proven range [{:.4}, {:.4}] vs limits [{}, {}]",
+                "{}{}{}; proven range [{:.4}, {:.4}] vs limits [{}, {}]",
                 c.status,
                 if c.required {
                     ""
                 } else {
                     " (a finding, not required)"
+                },
+                if c.by_construction {
+                    " (holds by construction: the head keeps the action inside these limits whatever the network computes)"
+                } else {
+                    ""
                 },
                 c.bound[0],
                 c.bound[1],

@@ -15,9 +15,11 @@ use super::ibp::Bounds;
 /// A point of the input box: observation and (recurrent nets) hidden state.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Point {
-    /// Observation, raw units.
+    /// Observation, raw units (serialised as exact decimals: [`super::decimal`]).
+    #[serde(serialize_with = "super::decimal::vec")]
     pub obs: Vec<f32>,
     /// Hidden state per GRU layer, if any.
+    #[serde(serialize_with = "super::decimal::nested")]
     pub hidden: Vec<Vec<f32>>,
     /// The controller's action `k` there.
     pub action: f32,

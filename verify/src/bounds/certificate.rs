@@ -68,6 +68,18 @@ impl Certificate {
         self.queries = queries;
     }
 
+    /// Whether a required property or a query was refuted by a confirmed
+    /// counterexample (as opposed to left unknown when the budget ran out).
+    pub fn any_violated(&self) -> bool {
+        self.properties
+            .iter()
+            .any(|p| p.property.required && matches!(p.status, Status::Violated { .. }))
+            || self
+                .queries
+                .iter()
+                .any(|q| matches!(q.answer, Answer::Sat { .. }))
+    }
+
     /// Pretty JSON.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_default() + "\n"

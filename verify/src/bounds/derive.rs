@@ -113,6 +113,40 @@ pub fn actuator_spec(d: &Derivation<'_>) -> Result<String, SpecError> {
     Ok(text)
 }
 
+/// One `[[property]]` table over an explicit observation (or window) box,
+/// preceded by `why` as a comment: how `gpo pipeline` adds a task's
+/// behavioural property (e.g. cart-pole's falling pole) to the limits.
+pub fn box_property(
+    name: &str,
+    action: usize,
+    limits: [f64; 2],
+    obs: (&[f64], &[f64]),
+    required: bool,
+    why: &str,
+) -> String {
+    let mut text = String::from("\n");
+    for line in why.lines() {
+        let _ = writeln!(text, "# {line}");
+    }
+    let list = |v: &[f64]| {
+        let items: Vec<String> = v.iter().map(|x| format!("{x:?}")).collect();
+        format!("[{}]", items.join(", "))
+    };
+    let _ = write!(
+        text,
+        "[[property]]\nname = {}\naction = {action}\nlimits = [{:?}, {:?}]\nobs_low = {}\nobs_high = {}\n",
+        toml_string(name),
+        limits[0],
+        limits[1],
+        list(obs.0),
+        list(obs.1)
+    );
+    if !required {
+        text.push_str("required = false\n");
+    }
+    text
+}
+
 /// A TOML basic string (quotes and backslashes escaped).
 fn toml_string(s: &str) -> String {
     toml::Value::String(s.to_owned()).to_string()
@@ -179,6 +213,25 @@ mod tests {
         for (d, field) in bad {
             assert_eq!(actuator_spec(&d).unwrap_err().field, field);
         }
+    }
+
+    #[test]
+    fn a_box_property_is_one_table_with_its_reason() {
+        let text = actuator_spec(&derivation(&[-1.0], &[1.0], 0.0)).unwrap()
+            + &box_property(
+                "falls \"left\"",
+                0,
+                [-1.0, 0.0],
+                (&[0.1, -0.2], &[0.2, 0.3]),
+                false,
+                "why\nnot",
+            );
+        let v: toml::Value = toml::from_str(&text).unwrap();
+        let p = &v["property"][1];
+        assert_eq!(p["name"].as_str(), Some("falls \"left\""));
+        assert_eq!(p["obs_high"].as_array().unwrap().len(), 2);
+        assert_eq!(p["required"].as_bool(), Some(false));
+        assert!(text.contains("# why\n# not\n"), "{text}");
     }
 
     #[test]

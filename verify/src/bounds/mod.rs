@@ -15,6 +15,7 @@ pub mod attack;
 mod bab;
 pub mod certificate;
 pub mod crown;
+pub mod decimal;
 pub mod derive;
 pub mod gru;
 pub mod ibp;
@@ -315,6 +316,8 @@ pub fn stacked(p: &Property, k: usize) -> Property {
 /// controller can hold is made of observations from the box (an episode's
 /// start repeats its first one), so no state is over-approximated; the
 /// result states the stacked box, and a counterexample is a whole window.
+/// A property that gives one side per window slot (a window box) speaks of
+/// the windows inside it, e.g. of an angle that grows across the window.
 ///
 /// The model is validated and the property checked against it before any
 /// bound is computed ([`Property::check`]).
@@ -322,7 +325,13 @@ pub fn certify(model: &Model, p: &Property, opts: &Options) -> crate::Result<Pro
     model.validate()?;
     p.check(model)?;
     if let Some(k) = model.history {
-        return certify(&model.windowed(), &stacked(p, k), opts);
+        // A window box is already the windowed model's box.
+        let windowed = if p.obs_low.len() == k * model.obs_dim {
+            p.clone()
+        } else {
+            stacked(p, k)
+        };
+        return certify(&model.windowed(), &windowed, opts);
     }
     let start = Instant::now();
     let mut interp = Interpreter::new(model)?;

@@ -15,7 +15,10 @@ pub struct Property {
     pub low: f32,
     /// Limits.
     pub high: f32,
-    /// Observation box, raw units, one entry per observation (not per window slot).
+    /// Observation box, raw units: one entry per observation, or for a
+    /// history model with window `k` optionally one per window slot
+    /// (`k·obs_dim`, oldest slot first: a *window box*, which can say that
+    /// a value moves across the window).
     pub obs_low: Vec<f64>,
     /// Observation box, raw units.
     pub obs_high: Vec<f64>,
@@ -39,7 +42,7 @@ pub enum PropertyError {
         actions: usize,
     },
     /// A box side has the wrong length.
-    #[error("property {property:?}: {field} has {len} entries, the model observes {expected}")]
+    #[error("property {property:?}: {field} has {len} entries, expected {expected} (one per observation, or per window slot of a history model)")]
     Length {
         /// The property's name.
         property: String,
@@ -47,7 +50,7 @@ pub enum PropertyError {
         field: &'static str,
         /// Entries given.
         len: usize,
-        /// The model's `obs_dim`.
+        /// The model's `obs_dim` (or its window's length).
         expected: usize,
     },
     /// A value is NaN or infinite.
@@ -89,13 +92,21 @@ impl Property {
                 actions,
             });
         }
+        // One side per observation, or per window slot of a history model.
+        let d = model.obs_dim;
+        let window = model.history.unwrap_or(1) * d;
+        let expected = if self.obs_low.len() == window {
+            window
+        } else {
+            d
+        };
         for (field, v) in [("obs_low", &self.obs_low), ("obs_high", &self.obs_high)] {
-            if v.len() != model.obs_dim {
+            if v.len() != expected {
                 return Err(PropertyError::Length {
                     property: property(),
                     field,
                     len: v.len(),
-                    expected: model.obs_dim,
+                    expected,
                 });
             }
             if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
@@ -123,7 +134,7 @@ impl Property {
                 high: f64::from(self.high),
             });
         }
-        if let Some(i) = (0..model.obs_dim).find(|&i| self.obs_low[i] > self.obs_high[i]) {
+        if let Some(i) = (0..expected).find(|&i| self.obs_low[i] > self.obs_high[i]) {
             return Err(PropertyError::Empty {
                 property: property(),
                 field: format!("obs box [{i}]"),

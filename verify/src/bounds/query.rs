@@ -114,9 +114,11 @@ impl Query {
 pub struct Witness {
     /// Which case.
     pub case: usize,
-    /// Observation, raw units.
+    /// Observation, raw units (serialised as exact decimals: [`super::decimal`]).
+    #[serde(serialize_with = "super::decimal::vec")]
     pub obs: Vec<f32>,
     /// Hidden state per GRU layer, if any.
+    #[serde(serialize_with = "super::decimal::nested")]
     pub hidden: Vec<Vec<f32>>,
     /// `y` there (action, or logits of an argmax head).
     pub y: Vec<f32>,
@@ -320,16 +322,23 @@ pub fn check(
     opts: &Options,
 ) -> Result<QueryResult, gpo_export::ModelError> {
     // A history model: the memoryless model over its window, on each case's
-    // box repeated per slot (see `bounds::certify`).
+    // box repeated per slot, or its own window box (see `bounds::certify`).
     if let Some(k) = model.history {
+        let per_slot = |v: &[f64]| {
+            if v.len() == k * model.obs_dim {
+                v.to_vec()
+            } else {
+                v.repeat(k)
+            }
+        };
         let stacked = Query {
             name: query.name.clone(),
             cases: query
                 .cases
                 .iter()
                 .map(|c| Case {
-                    obs_low: c.obs_low.repeat(k),
-                    obs_high: c.obs_high.repeat(k),
+                    obs_low: per_slot(&c.obs_low),
+                    obs_high: per_slot(&c.obs_high),
                     clause: c.clause.clone(),
                 })
                 .collect(),

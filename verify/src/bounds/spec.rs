@@ -13,7 +13,8 @@
 //! action = 0                     # action index
 //! limits = [-0.9, 0.9]           # the action must stay inside
 //! obs_low = [-2.4, -0.3]         # raw observation units, the model's order
-//! obs_high = [2.4, 0.3]
+//! obs_high = [2.4, 0.3]          # (a history model of window k also takes a
+//!                                # window box: k·obs_dim values, oldest slot first)
 //!
 //! [[property]]
 //! name = "force over the logged range"
@@ -34,6 +35,8 @@
 //! obs_low = [-0.1, -0.1]
 //! obs_high = [0.1, 0.1]
 //!
+//! units = "raw"                  # (top level) or "normalised": a benchmark's units, undone
+//!                                # by the model's recorded normalisation (`gpo import nnet`)
 //! [[query]]                      # VNN-COMP style (`gpo import vnnlib` writes these):
 //! name = "prop"                  # sat if some case's box reaches its clause
 //! [[query.case]]
@@ -48,6 +51,7 @@ use gpo_export::model::{ActionHead, Model};
 use serde::Deserialize;
 
 use super::query::{output_dim, Case, Ineq, Query};
+use super::vnnlib::Units;
 use super::{Options, Property};
 use crate::log::read_log;
 
@@ -122,6 +126,7 @@ struct RawQuery {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawSpec {
+    units: Option<String>,
     options: Option<RawOptions>,
     #[serde(default)]
     property: Vec<RawProperty>,
@@ -138,6 +143,11 @@ pub struct Spec {
     pub properties: Vec<Property>,
     /// Output properties (`linear`, `argmax`) and `[[query]]` tables.
     pub queries: Vec<Query>,
+    /// `units = "normalised"`: every box and output is in the benchmark's
+    /// normalised units, posed on the model without its recorded
+    /// normalisation ([`super::vnnlib::model_in_units`]); absent or
+    /// `"raw"`: the model's own units.
+    pub units: Option<Units>,
 }
 
 /// Reads and validates `path` against `model`.
@@ -342,10 +352,22 @@ pub fn load(path: &Path, model: &Model) -> Result<Spec, SpecError> {
             cases,
         });
     }
+    let units = match raw.units.as_deref() {
+        None => None,
+        Some("raw") => Some(Units::Raw),
+        Some("normalised") => Some(Units::Normalised),
+        Some(other) => {
+            return Err(err(
+                "units",
+                format!("is {other:?}, expected \"raw\" or \"normalised\""),
+            ))
+        }
+    };
     Ok(Spec {
         options,
         properties,
         queries,
+        units,
     })
 }
 
@@ -404,8 +426,10 @@ fn resolve_box(
             ))
         }
     };
+    // A history model also takes a window box: one side per slot, oldest first.
+    let window = model.history.map_or(0, |k| k * model.obs_dim);
     for (name, v) in [("obs_low", &obs_low), ("obs_high", &obs_high)] {
-        if v.len() != model.obs_dim {
+        if v.len() != model.obs_dim && !(v.len() == window && obs_low.len() == obs_high.len()) {
             return Err(err(
                 &f(name),
                 format!(

@@ -307,6 +307,48 @@ impl Parser<'_> {
     }
 }
 
+/// The units a property's `X` and `Y` are written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Units {
+    /// The model's own: raw observations in, the head's input out.
+    Raw,
+    /// A benchmark's normalised units, undone by the model's recorded
+    /// `normalisation` (VNN-COMP's ACAS Xu properties are written in these).
+    Normalised,
+}
+
+/// The model a property in `units` is about: `model` itself in raw units,
+/// the network without its folded normalisation ([`Model::normalised`]) in
+/// normalised units. With a normalisation recorded and no `units` given it
+/// refuses to guess, and it refuses normalised units for a model that has
+/// none recorded.
+pub fn model_in_units(
+    model: &Model,
+    units: Option<Units>,
+    property: &Path,
+) -> Result<Model, VnnlibError> {
+    let err = |reason: String| VnnlibError {
+        path: property.to_path_buf(),
+        location: "(units)".into(),
+        reason,
+    };
+    match (units, model.normalised()) {
+        (Some(Units::Raw), _) | (None, None) => Ok(model.clone()),
+        (Some(Units::Normalised), Some(m)) => Ok(m),
+        (None, Some(_)) => Err(err(
+            "the model has its benchmark's normalisation folded in (model.json `normalisation`, \
+             from `gpo import nnet`), and VNNLIB properties such as VNN-COMP's ACAS Xu are written \
+             in the normalised units: say which these are, --units normalised or --units raw"
+                .into(),
+        )),
+        (Some(Units::Normalised), None) => Err(err(
+            "--units normalised, but the model records no normalisation to undo \
+             (only `gpo import nnet` records one): use --units raw"
+                .into(),
+        )),
+    }
+}
+
 /// Reads `path` for `model`.
 pub fn load(path: &Path, model: &Model) -> Result<Query, VnnlibError> {
     let text = std::fs::read_to_string(path).map_err(|e| VnnlibError {
@@ -457,15 +499,22 @@ pub fn parse(text: &str, path: &Path, model: &Model, name: String) -> Result<Que
 }
 
 /// The query as `spec.toml` `[[query]]` text (what `gpo import vnnlib` writes).
-pub fn to_spec_toml(q: &Query) -> String {
+///
+/// `units` (normalised) is written as the spec's top-level `units` key.
+pub fn to_spec_toml(q: &Query, units: Option<Units>) -> String {
     let list = |v: &[f64]| {
         v.iter()
             .map(|x| format!("{x:?}"))
             .collect::<Vec<_>>()
             .join(", ")
     };
+    let header = match units {
+        Some(Units::Normalised) => "units = \"normalised\"\n",
+        Some(Units::Raw) => "units = \"raw\"\n",
+        None => "",
+    };
     let mut s = format!(
-        "# The unsafe set of {:?}: `sat` if some case's box reaches its clause.\n[[query]]\nname = {:?}\n",
+        "# The unsafe set of {:?}: `sat` if some case's box reaches its clause.\n{header}[[query]]\nname = {:?}\n",
         q.name, q.name
     );
     for c in &q.cases {
@@ -497,7 +546,8 @@ pub fn result_text(answer: &super::query::Answer) -> String {
                 .obs
                 .iter()
                 .enumerate()
-                .map(|(i, v)| format!("(X_{i} {v:?})"))
+                // Exact decimals, so that X reads back inside the box in f64.
+                .map(|(i, v)| format!("(X_{i} {:?})", f64::from(*v)))
                 .chain(
                     witness
                         .y

@@ -96,6 +96,34 @@ impl CartPole {
     }
 }
 
+/// Observations from which only a push toward −x keeps the pole up: the
+/// pole leans to θ ≈ 0.11 rad (its top toward −x, see the tests) and falls
+/// further at 0.3–0.8 rad/s, the cart near the middle. Any controller that
+/// balances must answer them with an action ≤ 0, and one with the wrong
+/// sign answers them with a push the other way: the property `gpo
+/// pipeline` certifies beside the actuator limits.
+///
+/// The box is in the learner's observation layout: `[x, θ, ẋ, θ̇]` with
+/// velocities (`full`), else `[x, θ]`; for a positions-only learner with a
+/// window of `k > 1` steps it is a window box (`k·2` values, oldest step
+/// first) along which θ grows by 0.01 rad a step (0.5 rad/s), each step
+/// within ±0.003 rad, so the window shows the fall.
+pub fn falling_box(full: bool, k: usize) -> (Vec<f64>, Vec<f64>) {
+    if full {
+        return (vec![-0.1, 0.09, -0.5, 0.3], vec![0.1, 0.13, 0.5, 0.8]);
+    }
+    if k <= 1 {
+        return (vec![-0.1, 0.09], vec![0.1, 0.13]);
+    }
+    let (mut lo, mut hi) = (Vec::with_capacity(2 * k), Vec::with_capacity(2 * k));
+    for age in (0..k).rev() {
+        let theta = 0.12 - 0.01 * age as f64;
+        lo.extend([-0.02, theta - 0.003]);
+        hi.extend([0.02, theta + 0.003]);
+    }
+    (lo, hi)
+}
+
 impl Sim for CartPole {
     fn info() -> &'static SimInfo {
         &INFO
@@ -154,6 +182,27 @@ mod tests {
             let a = (1.0 * p[0] + 1.6 * v[0] - 18.0 * p[1] - 3.5 * v[1]) / FORCE;
             let (_, done) = c.step(&[a.clamp(-1.0, 1.0)]);
             assert!(!done, "fell at step {t}: {p:?} {v:?}");
+        }
+        // The falling box's physics: from its centre, a push toward −x
+        // (action −1) slows the fall, one toward +x speeds it; and the
+        // balancing feedback above pushes toward −x at every corner.
+        let falling = |a: f64| {
+            let mut c = CartPole::at([0.0, 0.11], [0.0, 0.55]);
+            for _ in 0..5 {
+                c.step(&[a]);
+            }
+            let (mut p, mut v) = (vec![], vec![]);
+            c.observe(&mut p, &mut v);
+            v[1]
+        };
+        assert!(falling(-1.0) < falling(0.0) && falling(0.0) < falling(1.0));
+        let (lo, hi) = falling_box(true, 1);
+        for corner in 0..16 {
+            let s: Vec<f64> = (0..4)
+                .map(|i| if (corner >> i) & 1 == 1 { hi[i] } else { lo[i] })
+                .collect();
+            let a = (1.0 * s[0] + 1.6 * s[2] - 18.0 * s[1] - 3.5 * s[3]) / FORCE;
+            assert!(a < 0.0, "{s:?}: {a}");
         }
         // Pushing the cart one way tips the pole the other way.
         let mut c = CartPole::at([0.0, 0.0], [0.0, 0.0]);
