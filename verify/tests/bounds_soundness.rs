@@ -356,7 +356,7 @@ fn a_mismatched_property_is_refused_before_any_work() {
                 obs_low: vec![-1.0; 2],
                 ..good.clone()
             },
-            "obs_low has 2 entries, the model observes 3",
+            "obs_low has 2 entries, expected 3",
         ),
         (
             Property {

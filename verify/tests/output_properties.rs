@@ -428,3 +428,49 @@ proptest! {
         let _ = vnnlib::parse(&text, Path::new("p.vnnlib"), &sum_diff(), "p".into());
     }
 }
+
+/// A clause whose rows are each reachable but not together: on the unit box
+/// `y0 = x0 + x1 ≤ 0.5` needs both inputs small and `y1 = x0 − x1 ≥ 0.8`
+/// (`−y1 ≤ −0.8`) needs `x0 ≥ 0.8`, so no point has both. Bounded one row at
+/// a time the clause is never refuted; the joint LP refutes it at the root.
+#[test]
+fn a_conjunction_is_refuted_jointly_where_no_row_alone_is() {
+    let m = sum_diff();
+    let (lo, hi) = unit_box();
+    let q = Query {
+        name: "both".into(),
+        cases: vec![Case {
+            obs_low: lo,
+            obs_high: hi,
+            clause: vec![
+                Ineq {
+                    a: vec![1.0, 0.0],
+                    b: 0.5,
+                    strict: false,
+                },
+                Ineq {
+                    a: vec![0.0, -1.0],
+                    b: -0.8,
+                    strict: false,
+                },
+            ],
+        }],
+    };
+    // Without the LP (linear bounds only, no branch and bound) it stays unknown.
+    let a = check(&m, &q, &only(&["ibp", "crown", "attack"]))
+        .unwrap()
+        .answer;
+    assert!(matches!(a, Answer::Unknown { .. }), "{a:?}");
+    // With it, unsat at the root, by the joint LP, and no branching.
+    let r = check(&m, &q, &only(&["ibp", "crown", "lp", "attack"])).unwrap();
+    match &r.answer {
+        Answer::Unsat { by } => assert_eq!(by, &vec!["lp (rows jointly)".to_string()]),
+        other => panic!("{other:?}"),
+    }
+    // Relax the second row until a point satisfies both: x = (0.5, 0) gives
+    // y = (0.5, 0.5), so −y1 ≤ −0.5 is reachable together with y0 ≤ 0.5.
+    let mut sat = q.clone();
+    sat.cases[0].clause[1].b = -0.5;
+    let a = check(&m, &sat, &Options::default()).unwrap().answer;
+    assert!(matches!(a, Answer::Sat { .. }), "{a:?}");
+}

@@ -144,12 +144,43 @@ impl Lp {
         lines: &[Option<Vec<Lines>>],
         max_iter: u32,
     ) -> Result<Lp, LpError> {
+        Lp::build(ops, bounds, lines, max_iter, None)
+    }
+
+    /// The LP of `ops` with one more variable `t` and the rows `y_i − t ≤ s_i`
+    /// for every output `y_i` of the last operation (`slack` = `s`): its
+    /// minimum of `t` ([`Lp::minimize_joint`]) bounds `max_i (y_i − s_i)`
+    /// from below over the relaxation, all rows at once.
+    pub fn joint(
+        ops: &[Op],
+        bounds: &[Bounds],
+        lines: &[Option<Vec<Lines>>],
+        slack: &[f64],
+    ) -> Result<Lp, LpError> {
+        Lp::build(ops, bounds, lines, 200, Some(slack))
+    }
+
+    /// A rigorous lower bound of `t` in a [`Lp::joint`] LP.
+    pub fn minimize_joint(&mut self, stats: &mut LpStats) -> Result<f64, LpError> {
+        let mut q = vec![0.0; self.n];
+        q[self.n - 1] = 1.0;
+        self.minimize(&q, stats)
+    }
+
+    fn build(
+        ops: &[Op],
+        bounds: &[Bounds],
+        lines: &[Option<Vec<Lines>>],
+        max_iter: u32,
+        joint: Option<&[f64]>,
+    ) -> Result<Lp, LpError> {
         let mut offsets = vec![0usize];
         for b in bounds.iter().take(ops.len() + 1) {
             let last = *offsets.last().unwrap_or(&0);
             offsets.push(last + b.len());
         }
-        let n = offsets[ops.len() + 1];
+        let n_net = offsets[ops.len() + 1];
+        let n = n_net + usize::from(joint.is_some());
         // A NaN or infinite bound (an overflow upstream) gives no LP.
         if bounds
             .iter()
@@ -162,6 +193,17 @@ impl Lp {
         for b in bounds.iter().take(ops.len() + 1) {
             lo.extend(&b.lo);
             hi.extend(&b.hi);
+        }
+        // t's box: t ≥ y_i − s_i for every i, so max_i (lo_i − s_i) ≤ t ≤ max_i (hi_i − s_i).
+        if let Some(slack) = joint {
+            let out = offsets[ops.len()];
+            let (mut t_lo, mut t_hi) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+            for (i, s_i) in slack.iter().enumerate() {
+                t_lo = t_lo.max(round::add_dn(lo[out + i], -s_i));
+                t_hi = t_hi.max(round::add_up(hi[out + i], -s_i));
+            }
+            lo.push(t_lo);
+            hi.push(t_hi);
         }
         // Rows of G as sparse (col, value) lists, and h.
         let mut rows: Vec<Vec<(usize, f64)>> = Vec::new();
@@ -215,6 +257,13 @@ impl Lp {
                         }
                     }
                 }
+            }
+        }
+        if let Some(slack) = joint {
+            let out = offsets[ops.len()];
+            for (i, s_i) in slack.iter().enumerate() {
+                // y_i − t ≤ s_i
+                push(vec![(out + i, 1.0), (n_net, -1.0)], *s_i);
             }
         }
         // Variable boxes, so the solver's problem is bounded.

@@ -160,12 +160,29 @@ pub fn head_range(head: &ActionHead, k: usize, lo: f64, hi: f64) -> [f32; 2] {
     }
 }
 
-/// Bounds the pre-head value `k` over `region` (observations) with the chosen methods.
-pub fn bound(net: &Net, region: &Bounds, k: usize, opts: &Options, stats: &mut LpStats) -> Bounded {
+/// The network relaxed over a region once: the last segment's operations,
+/// IBP's output box and (with linear bounds or the LP) its linear-bounds
+/// relaxation, from which every output's bound is read.
+#[derive(Debug)]
+pub struct Relaxed<'n> {
+    /// The last segment's operations (empty if the net ends in a GRU).
+    ops: &'n [Op],
+    /// IBP's box of the outputs.
+    ibp: Bounds,
+    /// The last segment's linear bounds, boxes and lines.
+    crown: Option<crown::Crown>,
+}
+
+/// Relaxes `net` over `region` (observations) with the chosen methods.
+pub fn relax_net<'n>(
+    net: &'n Net,
+    region: &Bounds,
+    opts: &Options,
+    stats: &mut LpStats,
+) -> Relaxed<'n> {
     let mut cur_ibp = region.clone();
     let mut cur = region.clone();
     let last = net.segments.len() - 1;
-    let mut result = None;
     for (s, seg) in net.segments.iter().enumerate() {
         match seg {
             Segment::Gru(cell) => {
@@ -191,53 +208,83 @@ pub fn bound(net: &Net, region: &Bounds, k: usize, opts: &Options, stats: &mut L
                     }
                 });
                 if s == last {
-                    let m = |lo: f64, hi: f64| MethodBound {
-                        pre_head: [lo, hi],
-                        action: head_range(&net.head, k, lo, hi),
+                    return Relaxed {
+                        ops,
+                        ibp: out_ibp,
+                        crown: cr,
                     };
-                    let ibp_b = m(out_ibp.lo[k], out_ibp.hi[k]);
-                    let crown_b = cr.as_ref().filter(|_| opts.crown).map(|c| {
-                        let o = c.bounds.last().unwrap_or(region);
-                        m(o.lo[k], o.hi[k])
-                    });
-                    let lp_b = if opts.lp {
-                        cr.as_ref().map(|c| {
-                            Lp::new(ops, &c.bounds, &c.lines)
-                                .and_then(|mut lp| lp.output_bounds(k, stats))
-                                .map(|(lo, hi)| {
-                                    // Never looser than the bounds the LP was built on.
-                                    let o = c.bounds.last().unwrap_or(region);
-                                    m(lo.max(o.lo[k]), hi.min(o.hi[k]))
-                                })
-                        })
-                    } else {
-                        None
-                    };
-                    result = Some(Bounded {
-                        ibp: ibp_b,
-                        crown: crown_b,
-                        lp: lp_b,
-                    });
-                } else {
-                    cur = cr.map_or(out_ibp.clone(), |c| {
-                        c.bounds.last().cloned().unwrap_or(out_ibp.clone())
-                    });
-                    cur_ibp = out_ibp;
                 }
+                cur = cr.map_or(out_ibp.clone(), |c| {
+                    c.bounds.last().cloned().unwrap_or(out_ibp.clone())
+                });
+                cur_ibp = out_ibp;
             }
         }
     }
-    result.unwrap_or_else(|| {
-        let m = MethodBound {
-            pre_head: [region.lo[k], region.hi[k]],
-            action: head_range(&net.head, k, region.lo[k], region.hi[k]),
+    // The net ends in a GRU (or has nothing): its box is the output.
+    Relaxed {
+        ops: &[],
+        ibp: cur_ibp,
+        crown: None,
+    }
+}
+
+impl Relaxed<'_> {
+    /// The methods' bounds of output `k` (the LP is solved here, per output).
+    pub fn bound(
+        &self,
+        head: &ActionHead,
+        k: usize,
+        opts: &Options,
+        stats: &mut LpStats,
+    ) -> Bounded {
+        let m = |lo: f64, hi: f64| MethodBound {
+            pre_head: [lo, hi],
+            action: head_range(head, k, lo, hi),
+        };
+        let out = |c: &crown::Crown| c.bounds.last().cloned().unwrap_or_else(|| self.ibp.clone());
+        let crown_b = self.crown.as_ref().filter(|_| opts.crown).map(|c| {
+            let o = out(c);
+            m(o.lo[k], o.hi[k])
+        });
+        let lp_b = if opts.lp && !self.ops.is_empty() {
+            self.crown.as_ref().map(|c| {
+                Lp::new(self.ops, &c.bounds, &c.lines)
+                    .and_then(|mut lp| lp.output_bounds(k, stats))
+                    .map(|(lo, hi)| {
+                        // Never looser than the bounds the LP was built on.
+                        let o = out(c);
+                        m(lo.max(o.lo[k]), hi.min(o.hi[k]))
+                    })
+            })
+        } else {
+            None
         };
         Bounded {
-            ibp: m,
-            crown: None,
-            lp: None,
+            ibp: m(self.ibp.lo[k], self.ibp.hi[k]),
+            crown: crown_b,
+            lp: lp_b,
         }
-    })
+    }
+
+    /// A rigorous lower bound of `min over the region of max_i (y_i − s_i)`
+    /// for the outputs `y` (one LP over all of them, with `t ≥ y_i − s_i`):
+    /// above 0, no point makes every `y_i ≤ s_i` at once, even where each
+    /// row alone can. `None` without an LP (or when it fails).
+    pub fn joint_lower(&self, slack: &[f64], stats: &mut LpStats) -> Option<f64> {
+        let c = self.crown.as_ref()?;
+        if self.ops.is_empty() {
+            return None;
+        }
+        Lp::joint(self.ops, &c.bounds, &c.lines, slack)
+            .and_then(|mut lp| lp.minimize_joint(stats))
+            .ok()
+    }
+}
+
+/// Bounds the pre-head value `k` over `region` (observations) with the chosen methods.
+pub fn bound(net: &Net, region: &Bounds, k: usize, opts: &Options, stats: &mut LpStats) -> Bounded {
+    relax_net(net, region, opts, stats).bound(&net.head, k, opts, stats)
 }
 
 /// LP-tightens the bounds after the last op of `prefix` (a failed LP keeps the bound it had).

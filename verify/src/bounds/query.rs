@@ -27,7 +27,7 @@ use super::attack::{self, margin, outputs, Probe};
 use super::ibp::Bounds;
 use super::lp::LpStats;
 use super::net::{Act, Net, Op, Segment, U32};
-use super::{bound, with_hidden, BabStats, Options};
+use super::{relax_net, with_hidden, BabStats, Options};
 
 /// `a·y ≤ b`, or `a·y < b` when `strict`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -293,8 +293,9 @@ fn row_bounds(
 ) -> (Vec<[f64; 2]>, Option<&'static str>) {
     let mut out = Vec::with_capacity(clause.len());
     let mut by: Option<&'static str> = None;
+    let relaxed = relax_net(net, region, opts, stats);
     for k in 0..clause.len() {
-        let b = bound(net, region, k, opts, stats);
+        let b = relaxed.bound(&net.head, k, opts, stats);
         let methods = [
             ("ibp", Some(b.ibp.pre_head)),
             ("crown", b.crown.map(|m| m.pre_head)),
@@ -311,6 +312,15 @@ fn row_bounds(
             }
         }
         out.push(best);
+    }
+    // No row is unreachable on its own: the rows together may be (one LP
+    // bounds max_i (row_i − slack_i) from below over all of them).
+    if by.is_none()
+        && clause.len() > 1
+        && opts.lp
+        && relaxed.joint_lower(slack, stats).is_some_and(|l| l > 0.0)
+    {
+        by = Some("lp (rows jointly)");
     }
     (out, by)
 }
@@ -442,8 +452,8 @@ pub fn check(
             }
             bab.branches += 1;
             bab.depth = bab.depth.max(depth);
-            let (b, _) = row_bounds(&net, &r, &case.clause, &slack, opts, &mut stats);
-            if refuted(&case.clause, &b, &slack).is_some() {
+            let (b, by) = row_bounds(&net, &r, &case.clause, &slack, opts, &mut stats);
+            if by.is_some() || refuted(&case.clause, &b, &slack).is_some() {
                 bab.certified += 1;
                 continue;
             }
