@@ -1,8 +1,9 @@
 //! Bound tightness and cost per method, in one run: `cargo bench --bench bounds`.
 //!
-//! Two random networks (He-scaled weights, a box of half-width 0.1 around a
-//! random point): a 32→256→256→8 ReLU net (IBP, linear bounds, LP) and an
-//! 8→64→64→2 tanh net (also LP tightening of the hidden layers). For output 0
+//! Three random networks (He-scaled weights, a box around a random point):
+//! a 32→256→256→8 ReLU net (half-width 0.1; IBP, linear bounds, LP), an
+//! 8→64→64→2 tanh net (0.1; also LP tightening of the hidden layers) and an
+//! 8→64→64→2 ReLU net (0.02, the size issue 24 measures tightness on). For output 0
 //! it prints each method's width, its ratio to the width seen in 20 000
 //! samples of the f32 runtime (a lower bound on the true width), and its time
 //! per call (cheap methods repeated for 0.3 s).
@@ -59,13 +60,13 @@ fn net(sizes: &[usize], act: &Layer, seed: u64) -> Model {
     }
 }
 
-fn run(name: &str, model: &Model, tighten: bool) {
+fn run(name: &str, model: &Model, tighten: bool, half_width: f64) {
     let d = model.obs_dim;
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let centre: Vec<f64> = (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect();
     let region = Bounds {
-        lo: centre.iter().map(|c| c - 0.1).collect(),
-        hi: centre.iter().map(|c| c + 0.1).collect(),
+        lo: centre.iter().map(|c| c - half_width).collect(),
+        hi: centre.iter().map(|c| c + half_width).collect(),
     };
     let mut interp = Interpreter::new(model).unwrap();
     let t = Instant::now();
@@ -120,7 +121,7 @@ fn run(name: &str, model: &Model, tighten: bool) {
         };
         let width = w[1] - w[0];
         println!(
-            "  {label:<16} width {width:>10.4}  {:>8.1}× sampled  {ms:>10.3} ms  {} LPs, {} variables, {} constraints",
+            "  {label:<16} width {width:>10.4}  {:>8.3}× sampled  {ms:>10.3} ms  {} LPs, {} variables, {} constraints",
             width / sampled,
             stats.solves,
             stats.variables,
@@ -134,10 +135,19 @@ fn main() {
         "32→256→256→8 ReLU",
         &net(&[32, 256, 256, 8], &Layer::Relu, 7),
         false,
+        0.1,
     );
     run(
         "8→64→64→2 tanh",
         &net(&[8, 64, 64, 2], &Layer::Tanh, 8),
         true,
+        0.1,
+    );
+    // Issue 24's tightness network: 8-64-64-2 ReLU, box x₀ ± 0.02.
+    run(
+        "8→64→64→2 ReLU, ±0.02",
+        &net(&[8, 64, 64, 2], &Layer::Relu, 9),
+        true,
+        0.02,
     );
 }

@@ -43,11 +43,42 @@ fn magnitudes(b: &Bounds) -> Vec<f64> {
 /// one is charged at once against the magnitude of `z` known from `bounds`
 /// (γₙ·|lam|·|W|·|z| plus the underflow term for a product of matrices,
 /// 2u·|lam·k|·|z| for a scaling).
+///
+/// Where every line pair is parallel one pass gives both bounds; otherwise
+/// (adaptive lower lines) the lower bound and the upper bound each take
+/// their own pass, choosing per coefficient's sign the line that bounds it.
 pub fn backward(
     ops: &[Op],
     bounds: &[Bounds],
     lines: &[Option<Vec<Lines>>],
     lam: DMatrix<f64>,
+) -> (Vec<f64>, Vec<f64>) {
+    let parallel = lines.iter().flatten().flatten().all(Lines::parallel);
+    if parallel {
+        return pass(ops, bounds, lines, lam, Side::Both);
+    }
+    let (lo, _) = pass(ops, bounds, lines, lam.clone(), Side::Lower);
+    let (_, hi) = pass(ops, bounds, lines, lam, Side::Upper);
+    (lo, hi)
+}
+
+/// Which bound a backward pass is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Side {
+    /// Both, from parallel lines.
+    Both,
+    /// The lower (the other end of the result is not a bound).
+    Lower,
+    /// The upper.
+    Upper,
+}
+
+fn pass(
+    ops: &[Op],
+    bounds: &[Bounds],
+    lines: &[Option<Vec<Lines>>],
+    lam: DMatrix<f64>,
+    side: Side,
 ) -> (Vec<f64>, Vec<f64>) {
     let m = lam.nrows();
     let mut lam = lam;
@@ -101,15 +132,24 @@ pub fn backward(
                     let (mut lo, mut hi, mut abs, mut e) = (0.0, 0.0, 0.0, 0.0);
                     for (j, ln) in ls.iter().enumerate() {
                         let l = lam[(r, j)];
-                        let (a, b) = if l >= 0.0 {
-                            (l * ln.lo, l * ln.hi)
-                        } else {
-                            (l * ln.hi, l * ln.lo)
+                        // A positive coefficient takes the lower line for the
+                        // lower bound and the upper for the upper; a negative one the reverse.
+                        let (slope, a, b) = match (side, l >= 0.0) {
+                            (Side::Both, true) => (ln.k, l * ln.lo, l * ln.hi),
+                            (Side::Both, false) => (ln.k, l * ln.hi, l * ln.lo),
+                            (Side::Lower, true) | (Side::Upper, false) => {
+                                let c = l * ln.lo;
+                                (ln.k_lo, c, c)
+                            }
+                            (Side::Lower, false) | (Side::Upper, true) => {
+                                let c = l * ln.hi;
+                                (ln.k, c, c)
+                            }
                         };
                         lo += a;
                         hi += b;
                         abs += a.abs().max(b.abs());
-                        let nl = l * ln.k;
+                        let nl = l * slope;
                         // |l·k − fl(l·k)| ≤ u·|l·k| + η/2 ≤ 2u·|fl(l·k)| + η, times |z_j|.
                         e += (2.0 * round::U64 * nl.abs() + round::ETA) * mag[j];
                         lam[(r, j)] = nl;

@@ -233,8 +233,8 @@ impl Lp {
                     let ls = lines[i].as_ref().map_or(&[][..], Vec::as_slice);
                     for (j, ln) in ls.iter().enumerate() {
                         let (x, y) = (xi + j, yi + j);
-                        // y ≥ kx + lo  ⇔  kx − y ≤ −lo ;  y ≤ kx + hi  ⇔  y − kx ≤ hi
-                        push(vec![(x, ln.k), (y, -1.0)], -ln.lo);
+                        // y ≥ k_lo·x + lo  ⇔  k_lo·x − y ≤ −lo ;  y ≤ kx + hi  ⇔  y − kx ≤ hi
+                        push(vec![(x, ln.k_lo), (y, -1.0)], -ln.lo);
                         push(vec![(y, 1.0), (x, -ln.k)], ln.hi);
                         let alpha = match f {
                             Act::Relu => Some(0.0),

@@ -11,15 +11,27 @@
 
 use super::net::Act;
 
-/// `k·x + lo ≤ f(x) ≤ k·x + hi` on the interval it was made for.
+/// `k_lo·x + lo ≤ f(x) ≤ k·x + hi` on the interval it was made for.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Lines {
-    /// Common slope.
+    /// Slope of the upper line (the chord's).
     pub k: f64,
     /// Lower offset.
     pub lo: f64,
     /// Upper offset.
     pub hi: f64,
+    /// Slope of the lower line: `k` (the parallel pair), except for an
+    /// unstable ReLU or convex leaky ReLU, whose lower line is `y ≥ x` or
+    /// `y ≥ αx`, whichever loses less area (CROWN's adaptive choice: the
+    /// identity when `u ≥ −l`).
+    pub k_lo: f64,
+}
+
+impl Lines {
+    /// Whether the two lines share their slope.
+    pub fn parallel(&self) -> bool {
+        self.k_lo == self.k
+    }
 }
 
 /// What `f` is between two consecutive split points.
@@ -210,7 +222,8 @@ pub fn range(f: Act, l: f64, u: f64) -> (f64, f64) {
     (lo, hi)
 }
 
-/// Parallel lines bounding the runtime's `f` on `[l, u]`.
+/// Lines bounding the runtime's `f` on `[l, u]`: the chord-slope pair,
+/// with CROWN's adaptive lower line for an unstable (leaky) ReLU.
 pub fn lines(f: Act, l: f64, u: f64) -> Lines {
     let (ylo, yhi) = range(f, l, u);
     if u - l <= 1e-12 * l.abs().max(u.abs()).max(1.0) || ylo.is_nan() {
@@ -218,15 +231,31 @@ pub fn lines(f: Act, l: f64, u: f64) -> Lines {
             k: 0.0,
             lo: ylo,
             hi: yhi,
+            k_lo: 0.0,
         };
     }
     let k = (f.f(u) - f.f(l)) / (u - l);
     let (lo, hi) = extrema(f, k, l, u);
     let e = f.f32_error(l, u, ylo, yhi);
+    // max(x, αx) ≥ x and ≥ αx everywhere (α ≤ 1): a lower line through 0.
+    let alpha = match f {
+        Act::Relu => Some(0.0),
+        Act::LeakyRelu(a) if a <= 1.0 => Some(a),
+        _ => None,
+    };
+    if let Some(a) = alpha.filter(|_| l < 0.0 && u > 0.0) {
+        return Lines {
+            k,
+            lo: -e,
+            hi: hi + e,
+            k_lo: if u >= -l { 1.0 } else { a },
+        };
+    }
     Lines {
         k,
         lo: lo - e,
         hi: hi + e,
+        k_lo: k,
     }
 }
 
@@ -272,7 +301,7 @@ mod tests {
                 if xr < l || xr > u { continue; }
                 let y = f64::from(runtime(f, x32));
                 prop_assert!(y >= r.0 && y <= r.1, "{f:?} range {r:?} at {x}: {y}");
-                prop_assert!(y >= lin.k * xr + lin.lo && y <= lin.k * xr + lin.hi, "{f:?} lines {lin:?} at {x}: {y}");
+                prop_assert!(y >= lin.k_lo * xr + lin.lo && y <= lin.k * xr + lin.hi, "{f:?} lines {lin:?} at {x}: {y}");
             }
         }
     }
@@ -300,7 +329,7 @@ mod tests {
         for x in [-1.0, -0.5, 0.0, 0.5, 1.0] {
             let y = Act::LeakyRelu(2.0).f(x);
             assert!(
-                lin.k * x + lin.lo <= y && y <= lin.k * x + lin.hi,
+                lin.k_lo * x + lin.lo <= y && y <= lin.k * x + lin.hi,
                 "{x}: {lin:?}"
             );
         }
@@ -335,10 +364,15 @@ mod tests {
             (lin.k * x + lin.hi - x.tanh()).abs() < 1e-6,
             "the upper line touches tanh"
         );
-        // ReLU across 0: chord above, the parallel line through the origin below.
+        // ReLU across 0: chord above; below, the identity (u ≥ −l) or zero.
         let lin = lines(Act::Relu, -1.0, 3.0);
         assert!(
-            (lin.k - 0.75).abs() < 1e-15 && lin.lo.abs() < 1e-12 && (lin.hi - 0.75).abs() < 1e-12
+            (lin.k - 0.75).abs() < 1e-15
+                && lin.lo.abs() < 1e-12
+                && (lin.hi - 0.75).abs() < 1e-12
+                && lin.k_lo == 1.0
         );
+        assert_eq!(lines(Act::Relu, -3.0, 1.0).k_lo, 0.0);
+        assert!(lines(Act::Tanh, -3.0, 1.0).parallel());
     }
 }
