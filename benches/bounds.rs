@@ -17,7 +17,7 @@ use gpo_export::network::Layer;
 use gpo_verify::bounds::ibp::Bounds;
 use gpo_verify::bounds::lp::LpStats;
 use gpo_verify::bounds::net::Net;
-use gpo_verify::bounds::{bound, Options};
+use gpo_verify::bounds::{bound, certify, Options, Property, Status};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -101,6 +101,7 @@ fn run(name: &str, model: &Model, tighten: bool, half_width: f64) {
     if tighten {
         methods.push(("lp + tightening", only(false, true, true)));
     }
+    let mut crown_range = [0.0f32; 2];
     for (label, opts) in methods {
         // Cheap methods repeat until 0.3 s have passed: the time is per call.
         let t = Instant::now();
@@ -120,6 +121,9 @@ fn run(name: &str, model: &Model, tighten: bool, half_width: f64) {
             _ => b.lp.unwrap().unwrap().pre_head,
         };
         let width = w[1] - w[0];
+        if label == "crown" {
+            crown_range = b.crown.unwrap().action;
+        }
         println!(
             "  {label:<16} width {width:>10.4}  {:>8.3}× sampled  {ms:>10.3} ms  {} LPs, {} variables, {} constraints",
             width / sampled,
@@ -128,6 +132,35 @@ fn run(name: &str, model: &Model, tighten: bool, half_width: f64) {
             stats.constraints
         );
     }
+    // A whole `certify` (search and branch and bound off) of limits 5 %
+    // outside the linear bounds' range: IBP does not decide, the linear
+    // bounds do, and the LP is never built.
+    let pad = 0.05 * (crown_range[1] - crown_range[0]);
+    let p = Property {
+        name: "limits".into(),
+        action: 0,
+        low: crown_range[0] - pad,
+        high: crown_range[1] + pad,
+        obs_low: region.lo.clone(),
+        obs_high: region.hi.clone(),
+        required: true,
+    };
+    let opts = Options {
+        attack: false,
+        bab: false,
+        ..Options::default()
+    };
+    let t = Instant::now();
+    let r = certify(model, &p, &opts).unwrap();
+    println!(
+        "  certify, limits 5 % outside the linear bounds: {} in {:.3} ms ({} LPs)",
+        match r.status {
+            Status::Certified { by } => format!("certified by {by}"),
+            other => format!("{other:?}"),
+        },
+        1e3 * t.elapsed().as_secs_f64(),
+        r.lp.solves
+    );
 }
 
 fn main() {

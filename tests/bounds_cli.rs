@@ -97,8 +97,11 @@ fn certifies_and_refutes_a_trained_policy() {
     for m in ["ibp", "crown"] {
         assert!(first["bounds"][m]["action"].is_array(), "{first}");
     }
-    assert_eq!(first["bounds"]["lp"]["status"], "solved", "{first}");
-    assert!(first["bounds"]["lp"]["action"].is_array(), "{first}");
+    // IBP did not decide it and the linear bounds did, so the LP (the
+    // costly method) never ran.
+    assert_eq!(first["by"], "crown", "{first}");
+    assert!(first["bounds"]["lp"].is_null(), "{first}");
+    assert_eq!(first["lp"]["solves"], 0, "{first}");
 
     // Each method alone, from the command line.
     for (m, shown) in [

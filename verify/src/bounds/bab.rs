@@ -7,7 +7,7 @@ use super::ibp::Bounds;
 use super::lp::LpStats;
 use super::net::Net;
 use super::outcome::{BabStats, Status};
-use super::{bound, within, Options, Property};
+use super::{bound_deciding, within, Options, Property};
 
 /// What [`branch_and_bound`] searches with besides the property.
 pub(crate) struct Search<'a, 'p> {
@@ -55,7 +55,9 @@ pub(crate) fn branch_and_bound(
         }
         bab.branches += 1;
         bab.depth = bab.depth.max(depth);
-        let b = bound(net, &r, p.action, opts, stats);
+        let b = bound_deciding(net, &r, p.action, opts, stats, &|a| {
+            within(a, p.low, p.high)
+        });
         if within(b.best(), p.low, p.high) {
             bab.certified += 1;
             continue;

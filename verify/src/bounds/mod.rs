@@ -287,6 +287,37 @@ pub fn bound(net: &Net, region: &Bounds, k: usize, opts: &Options, stats: &mut L
     relax_net(net, region, opts, stats).bound(&net.head, k, opts, stats)
 }
 
+/// [`bound`], cheapest method first, stopping at the first whose action
+/// interval `decides` (e.g. lies inside the limits): IBP, then linear
+/// bounds, then the LP, each only if the ones before did not decide. The
+/// methods not run are absent from the result.
+pub fn bound_deciding(
+    net: &Net,
+    region: &Bounds,
+    k: usize,
+    opts: &Options,
+    stats: &mut LpStats,
+    decides: &dyn Fn([f32; 2]) -> bool,
+) -> Bounded {
+    let cheap = Options {
+        crown: false,
+        lp: false,
+        lp_tighten: false,
+        ..*opts
+    };
+    let b = relax_net(net, region, &cheap, stats).bound(&net.head, k, &cheap, stats);
+    if decides(b.ibp.action) || !(opts.crown || opts.lp) {
+        return b;
+    }
+    let relaxed = relax_net(net, region, opts, stats);
+    let linear = Options { lp: false, ..*opts };
+    let b = relaxed.bound(&net.head, k, &linear, stats);
+    if b.crown.is_some_and(|c| decides(c.action)) || !opts.lp {
+        return b;
+    }
+    relaxed.bound(&net.head, k, opts, stats)
+}
+
 /// LP-tightens the bounds after the last op of `prefix` (a failed LP keeps the bound it had).
 fn tighten(
     prefix: &[Op],
@@ -397,7 +428,10 @@ pub fn certify(model: &Model, p: &Property, opts: &Options) -> crate::Result<Pro
     };
     let full = |r: &Bounds| with_hidden(r, &hidden);
     let mut stats = LpStats::default();
-    let bounds = bound(&net, &region, p.action, opts, &mut stats);
+    // The LP (seconds on wide networks) only where IBP and linear bounds do not decide.
+    let bounds = bound_deciding(&net, &region, p.action, opts, &mut stats, &|a| {
+        within(a, p.low, p.high)
+    });
     let finish = |status, bab, stats, evaluations| PropertyResult {
         property: p.clone(),
         hidden_box: (!hidden.is_empty()).then_some([-1.0, 1.0]),
