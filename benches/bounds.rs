@@ -87,6 +87,7 @@ fn run(name: &str, model: &Model, tighten: bool, half_width: f64) {
     let net = Net::from_model(model);
     let only = |crown, lp, lp_tighten| Options {
         crown,
+        alpha: false,
         lp,
         lp_tighten,
         bab: false,
@@ -96,6 +97,13 @@ fn run(name: &str, model: &Model, tighten: bool, half_width: f64) {
     let mut methods = vec![
         ("ibp", only(false, false, false)),
         ("crown", only(true, false, false)),
+        (
+            "alpha-crown",
+            Options {
+                alpha: true,
+                ..only(false, false, false)
+            },
+        ),
         ("lp", only(false, true, false)),
     ];
     if tighten {
@@ -118,6 +126,13 @@ fn run(name: &str, model: &Model, tighten: bool, half_width: f64) {
         let w = match label {
             "ibp" => b.ibp.pre_head,
             "crown" => b.crown.unwrap().pre_head,
+            "alpha-crown" => match b.alpha_crown {
+                Some(a) => a.pre_head,
+                None => {
+                    println!("  {label:<16} (no unstable ReLU: nothing to optimise)");
+                    continue;
+                }
+            },
             _ => b.lp.unwrap().unwrap().pre_head,
         };
         let width = w[1] - w[0];

@@ -54,7 +54,7 @@ pub struct BoundsArgs {
     /// folded normalisation (`gpo import nnet`): `normalised` poses it on the network without it.
     #[arg(long, value_name = "UNITS", requires = "vnnlib")]
     units: Option<UnitsArg>,
-    /// Methods to run, overriding the spec's `options.methods` (any of ibp, crown, lp, lp-tighten, bab, attack).
+    /// Methods to run, overriding the spec's `options.methods` (any of ibp, crown, alpha-crown, lp, lp-tighten, bab, attack).
     #[arg(long, value_name = "LIST", value_delimiter = ',')]
     methods: Option<Vec<String>>,
     /// Also write the certificate as JSON.

@@ -145,15 +145,18 @@ proptest! {
             for c in 0..(1 << d) {
                 points.push((0..d).map(|i| if (c >> i) & 1 == 1 { r.hi[i] } else { r.lo[i] }).collect());
             }
+            // Optimised slopes: never looser than the linear bounds.
+            let alpha = b.alpha_crown.unwrap_or(crown);
+            prop_assert!(alpha.pre_head[0] >= crown.pre_head[0] && alpha.pre_head[1] <= crown.pre_head[1]);
             // Projected gradient ascent cannot leave any method's action bounds either.
-            for mb in [b.ibp, crown, lp] {
+            for mb in [b.ibp, crown, alpha, lp] {
                 let mut probe = Probe { interp: &mut interp, k, rows: None, hidden: vec![], evaluations: 0 };
                 let escaped = attack::search(&mut probe, &r, mb.action[0], mb.action[1], 32, 20, seed);
                 prop_assert!(escaped.is_none(), "search left {:?}: {escaped:?}", mb.action);
             }
             for x in &points {
                 let (y, act_k) = run(&mut interp, x, k);
-                for (name, mb) in [("ibp", b.ibp), ("crown", crown), ("lp", lp)] {
+                for (name, mb) in [("ibp", b.ibp), ("crown", crown), ("alpha-crown", alpha), ("lp", lp)] {
                     prop_assert!(y >= mb.pre_head[0] && y <= mb.pre_head[1], "{name} pre-head {:?} misses {y} at {x:?}", mb.pre_head);
                     prop_assert!(act_k >= mb.action[0] && act_k <= mb.action[1], "{name} action {:?} misses {act_k}", mb.action);
                 }

@@ -11,6 +11,7 @@
 //! k" and VNNLIB queries reuse [`bound`] on rows appended to the network
 //! ([`query`], [`vnnlib`]).
 
+pub mod alpha;
 pub mod attack;
 mod bab;
 pub mod certificate;
@@ -48,6 +49,9 @@ pub use property::{Property, PropertyError};
 pub struct Options {
     /// Backward linear bounds.
     pub crown: bool,
+    /// Linear bounds with the unstable ReLUs' lower slopes optimised per
+    /// output (α-CROWN), where the plain ones do not decide.
+    pub alpha: bool,
     /// The clarabel LP on the final segment.
     pub lp: bool,
     /// Tighten every intermediate layer by LPs first (one LP per neuron and side).
@@ -68,6 +72,7 @@ impl Default for Options {
     fn default() -> Self {
         Options {
             crown: true,
+            alpha: true,
             lp: true,
             lp_tighten: false,
             bab: true,
@@ -80,7 +85,15 @@ impl Default for Options {
 }
 
 /// Method names for [`Options::select`].
-pub const METHODS: [&str; 6] = ["ibp", "crown", "lp", "lp-tighten", "bab", "attack"];
+pub const METHODS: [&str; 7] = [
+    "ibp",
+    "crown",
+    "alpha-crown",
+    "lp",
+    "lp-tighten",
+    "bab",
+    "attack",
+];
 
 impl Options {
     /// These options with only the named methods on (IBP always runs: the
@@ -91,6 +104,7 @@ impl Options {
         }
         let has = |x: &str| methods.iter().any(|m| m == x);
         self.crown = has("crown");
+        self.alpha = has("alpha-crown");
         self.lp_tighten = has("lp-tighten");
         self.lp = has("lp") || self.lp_tighten;
         self.bab = has("bab");
@@ -193,7 +207,7 @@ pub fn relax_net<'n>(
                 let ib = ibp::propagate(ops, &cur_ibp);
                 let out_ibp = ib.last().cloned().unwrap_or_else(|| cur_ibp.clone());
                 let ib_from_cur = ibp::propagate(ops, &cur);
-                let cr = (opts.crown || opts.lp).then(|| {
+                let cr = (opts.crown || opts.lp || opts.alpha).then(|| {
                     if opts.lp_tighten {
                         crown::crown_with(
                             ops,
@@ -247,6 +261,22 @@ impl Relaxed<'_> {
             let o = out(c);
             m(o.lo[k], o.hi[k])
         });
+        let alpha_b = if opts.alpha && !self.ops.is_empty() {
+            self.crown.as_ref().and_then(|c| {
+                let n = out(c).len();
+                let e = |sign: f64| {
+                    let mut row = vec![0.0; n];
+                    row[k] = sign;
+                    alpha::lower(self.ops, &c.bounds, &c.lines, &row)
+                };
+                let (lo, hi) = (e(1.0)?, -e(-1.0)?);
+                // Never looser than the linear bounds it started from.
+                let o = out(c);
+                Some(m(lo.max(o.lo[k]), hi.min(o.hi[k])))
+            })
+        } else {
+            None
+        };
         let lp_b = if opts.lp && !self.ops.is_empty() {
             self.crown.as_ref().map(|c| {
                 Lp::new(self.ops, &c.bounds, &c.lines)
@@ -263,6 +293,7 @@ impl Relaxed<'_> {
         Bounded {
             ibp: m(self.ibp.lo[k], self.ibp.hi[k]),
             crown: crown_b,
+            alpha_crown: alpha_b,
             lp: lp_b,
         }
     }
@@ -306,13 +337,22 @@ pub fn bound_deciding(
         ..*opts
     };
     let b = relax_net(net, region, &cheap, stats).bound(&net.head, k, &cheap, stats);
-    if decides(b.ibp.action) || !(opts.crown || opts.lp) {
+    if decides(b.ibp.action) || !(opts.crown || opts.lp || opts.alpha) {
         return b;
     }
     let relaxed = relax_net(net, region, opts, stats);
-    let linear = Options { lp: false, ..*opts };
+    let linear = Options {
+        lp: false,
+        alpha: false,
+        ..*opts
+    };
     let b = relaxed.bound(&net.head, k, &linear, stats);
-    if b.crown.is_some_and(|c| decides(c.action)) || !opts.lp {
+    if b.crown.is_some_and(|c| decides(c.action)) || !(opts.lp || opts.alpha) {
+        return b;
+    }
+    let optimised = Options { lp: false, ..*opts };
+    let b = relaxed.bound(&net.head, k, &optimised, stats);
+    if b.alpha_crown.is_some_and(|c| decides(c.action)) || !opts.lp {
         return b;
     }
     relaxed.bound(&net.head, k, opts, stats)
@@ -465,6 +505,7 @@ pub fn certify(model: &Model, p: &Property, opts: &Options) -> crate::Result<Pro
     let by = [
         ("ibp", Some(bounds.ibp)),
         ("crown", bounds.crown),
+        ("alpha-crown", bounds.alpha_crown),
         ("lp", bounds.lp.clone().and_then(Result::ok)),
     ]
     .into_iter()

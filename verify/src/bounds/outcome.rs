@@ -22,6 +22,8 @@ pub struct Bounded {
     pub ibp: MethodBound,
     /// Linear bounds, if run.
     pub crown: Option<MethodBound>,
+    /// Linear bounds with optimised lower slopes (α-CROWN), if run.
+    pub alpha_crown: Option<MethodBound>,
     /// LP, if run: a bound, or why there is none. In JSON
     /// `{"status": "solved", "pre_head", "action"}` or `{"status": "failed", "reason"}`.
     #[serde(serialize_with = "lp_json")]
@@ -55,9 +57,13 @@ impl Bounded {
     /// The tightest action interval over the methods that gave one.
     pub fn best(&self) -> [f32; 2] {
         let mut b = self.ibp.action;
-        for m in [self.crown, self.lp.clone().and_then(Result::ok)]
-            .into_iter()
-            .flatten()
+        for m in [
+            self.crown,
+            self.alpha_crown,
+            self.lp.clone().and_then(Result::ok),
+        ]
+        .into_iter()
+        .flatten()
         {
             b = [b[0].max(m.action[0]), b[1].min(m.action[1])];
         }

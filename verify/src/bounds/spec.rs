@@ -2,7 +2,7 @@
 //!
 //! ```toml
 //! [options]                      # optional; these are the defaults
-//! methods = ["ibp", "crown", "lp", "bab", "attack"]   # or "lp-tighten"
+//! methods = ["ibp", "crown", "alpha-crown", "lp", "bab", "attack"]   # or "lp-tighten"
 //! lp_tighten = false             # LP-tighten every intermediate layer
 //! max_branches = 4000
 //! time_limit_s = 60.0
