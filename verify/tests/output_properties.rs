@@ -474,3 +474,65 @@ fn a_conjunction_is_refuted_jointly_where_no_row_alone_is() {
     let a = check(&m, &sat, &Options::default()).unwrap().answer;
     assert!(matches!(a, Answer::Sat { .. }), "{a:?}");
 }
+
+/// A query that does not fit its model is a typed error naming the case and field, not a panic.
+#[test]
+fn a_mismatched_query_is_refused_before_any_work() {
+    let m = sum_diff();
+    let (lo, hi) = unit_box();
+    let good = Case {
+        obs_low: lo.clone(),
+        obs_high: hi.clone(),
+        clause: vec![Ineq {
+            a: vec![1.0, 0.0],
+            b: 0.5,
+            strict: false,
+        }],
+    };
+    let cases = [
+        (
+            Case {
+                clause: vec![Ineq {
+                    a: vec![1.0],
+                    b: 0.5,
+                    strict: false,
+                }],
+                ..good.clone()
+            },
+            "case[0].clause[0].a has 1 entries, expected 2",
+        ),
+        (
+            Case {
+                clause: vec![Ineq {
+                    a: vec![1.0, f64::NAN],
+                    b: 0.5,
+                    strict: false,
+                }],
+                ..good.clone()
+            },
+            "case[0].clause[0] is NaN",
+        ),
+        (
+            Case {
+                obs_low: vec![0.0],
+                ..good.clone()
+            },
+            "case[0].obs_low has 1 entries, expected 2",
+        ),
+        (
+            Case {
+                obs_high: vec![1.0, f64::INFINITY],
+                ..good.clone()
+            },
+            "case[0].obs_high[1] is inf",
+        ),
+    ];
+    for (c, want) in cases {
+        let q = Query {
+            name: "q".into(),
+            cases: vec![c],
+        };
+        let e = check(&m, &q, &Options::default()).unwrap_err().to_string();
+        assert!(e.contains(want) && e.contains("property \"q\""), "{e}");
+    }
+}

@@ -42,12 +42,12 @@ pub enum PropertyError {
         actions: usize,
     },
     /// A box side has the wrong length.
-    #[error("property {property:?}: {field} has {len} entries, expected {expected} (one per observation, or per window slot of a history model)")]
+    #[error("property {property:?}: {field} has {len} entries, expected {expected} (a box: one per observation, or per window slot of a history model; a clause row: one per output)")]
     Length {
         /// The property's name.
         property: String,
-        /// `obs_low` or `obs_high`.
-        field: &'static str,
+        /// `obs_low` or `obs_high` (of a query: `case[i].obs_low`, `case[i].clause[j].a`).
+        field: String,
         /// Entries given.
         len: usize,
         /// The model's `obs_dim` (or its window's length).
@@ -104,7 +104,7 @@ impl Property {
             if v.len() != expected {
                 return Err(PropertyError::Length {
                     property: property(),
-                    field,
+                    field: field.into(),
                     len: v.len(),
                     expected,
                 });
@@ -144,4 +144,76 @@ impl Property {
         }
         Ok(())
     }
+}
+
+/// Checks a query's cases against `model` as [`Property::check`] does a
+/// property's box, and every clause row's length and finiteness.
+pub fn check_query(q: &super::query::Query, model: &Model) -> Result<(), PropertyError> {
+    let outputs = super::query::output_dim(&model.head);
+    for (i, c) in q.cases.iter().enumerate() {
+        // The box, through the property check (limits irrelevant here).
+        Property {
+            name: q.name.clone(),
+            action: 0,
+            low: 0.0,
+            high: 0.0,
+            obs_low: c.obs_low.clone(),
+            obs_high: c.obs_high.clone(),
+            required: true,
+        }
+        .check(model)
+        .map_err(|e| match e {
+            PropertyError::Length {
+                property,
+                field,
+                len,
+                expected,
+            } => PropertyError::Length {
+                property,
+                field: format!("case[{i}].{field}"),
+                len,
+                expected,
+            },
+            PropertyError::NotFinite {
+                property,
+                field,
+                value,
+            } => PropertyError::NotFinite {
+                property,
+                field: format!("case[{i}].{field}"),
+                value,
+            },
+            PropertyError::Empty {
+                property,
+                field,
+                low,
+                high,
+            } => PropertyError::Empty {
+                property,
+                field: format!("case[{i}].{field}"),
+                low,
+                high,
+            },
+            other => other,
+        })?;
+        for (j, row) in c.clause.iter().enumerate() {
+            let field = format!("case[{i}].clause[{j}].a");
+            if row.a.len() != outputs {
+                return Err(PropertyError::Length {
+                    property: q.name.clone(),
+                    field,
+                    len: row.a.len(),
+                    expected: outputs,
+                });
+            }
+            if let Some(v) = row.a.iter().chain([&row.b]).find(|v| !v.is_finite()) {
+                return Err(PropertyError::NotFinite {
+                    property: q.name.clone(),
+                    field: format!("case[{i}].clause[{j}]"),
+                    value: *v,
+                });
+            }
+        }
+    }
+    Ok(())
 }

@@ -326,11 +326,12 @@ fn row_bounds(
 }
 
 /// Answers `query` for `model`.
-pub fn check(
-    model: &Model,
-    query: &Query,
-    opts: &Options,
-) -> Result<QueryResult, gpo_export::ModelError> {
+///
+/// The model is validated and every case checked against it first
+/// ([`super::property::check_query`]): a typed error, never a panic.
+pub fn check(model: &Model, query: &Query, opts: &Options) -> crate::Result<QueryResult> {
+    model.validate()?;
+    super::property::check_query(query, model)?;
     // A history model: the memoryless model over its window, on each case's
     // box repeated per slot, or its own window box (see `bounds::certify`).
     if let Some(k) = model.history {
