@@ -41,6 +41,15 @@ pub(crate) fn branch_and_bound(
     } = search;
     let mut bab = BabStats::default();
     let mut stack = vec![(region.clone(), 0usize)];
+    // Inside branch and bound the LP (tens of milliseconds on a few hundred
+    // neurons) and the slope optimisation cost more than the splits they save
+    // (see query.rs): the root had them; linear bounds decide the branches.
+    let opts = &Options {
+        lp: false,
+        lp_tighten: false,
+        alpha: false,
+        ..*opts
+    };
     while let Some((r, depth)) = stack.pop() {
         if bab.branches >= opts.max_branches || start.elapsed().as_secs_f64() > opts.time_limit_s {
             bab.open = stack.len() + 1;
@@ -83,7 +92,7 @@ pub(crate) fn branch_and_bound(
 
 /// Halves `r` where width (relative to the whole `region`) times sensitivity
 /// (a central difference at the centre) is largest.
-fn split(
+pub(crate) fn split(
     r: &Bounds,
     region: &Bounds,
     probe: &mut Probe<'_>,

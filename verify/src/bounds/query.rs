@@ -435,6 +435,12 @@ pub fn check(model: &Model, query: &Query, opts: &Options) -> crate::Result<Quer
             continue;
         }
         // Branch and bound on this case's box.
+        let branch_opts = Options {
+            lp: false,
+            lp_tighten: false,
+            alpha: false,
+            ..*opts
+        };
         let mut stack = vec![(region.clone(), 0usize)];
         let mut open = false;
         while let Some((r, depth)) = stack.pop() {
@@ -453,7 +459,11 @@ pub fn check(model: &Model, query: &Query, opts: &Options) -> crate::Result<Quer
             }
             bab.branches += 1;
             bab.depth = bab.depth.max(depth);
-            let (b, by) = row_bounds(&net, &r, &case.clause, &slack, opts, &mut stats);
+            // Inside branch and bound the LP (tens of milliseconds) and the
+            // slope optimisation cost more than the splits they save (ACAS Xu
+            // 1_1 prop 1: the same 12 369 branches with α-CROWN, 40 % slower):
+            // the root had them; linear bounds decide the branches.
+            let (b, by) = row_bounds(&net, &r, &case.clause, &slack, &branch_opts, &mut stats);
             if by.is_some() || refuted(&case.clause, &b, &slack).is_some() {
                 bab.certified += 1;
                 continue;
@@ -471,15 +481,8 @@ pub fn check(model: &Model, query: &Query, opts: &Options) -> crate::Result<Quer
                     ));
                 }
             }
-            // Split the side that is widest relative to the case's box.
-            let i = (0..r.len())
-                .max_by(|a, b| {
-                    let rel =
-                        |i: usize| (r.hi[i] - r.lo[i]) / (region.hi[i] - region.lo[i]).max(1e-300);
-                    rel(*a).total_cmp(&rel(*b))
-                })
-                .unwrap_or(0);
-            let (left, right) = r.split(i);
+            // Split where width times sensitivity (of the clause's margin) is largest.
+            let (left, right) = super::bab::split(&r, &region, &mut probe, &full);
             stack.push((left, depth + 1));
             stack.push((right, depth + 1));
         }
