@@ -293,6 +293,28 @@ fn report(out: &Path, seeds: u64, given: &str) {
     )
     .unwrap();
 
+    // How much of the grid the cache holds, so a partial report says so.
+    let total = tasks().len() * VARIANTS.len() * LEARNERS.len() * ALGOS.len() * seeds as usize;
+    let done = grid_tasks()
+        .iter()
+        .flat_map(|t| {
+            LEARNERS
+                .iter()
+                .flat_map(move |&l| ALGOS.iter().map(move |&a| (t.clone(), label(l, a))))
+        })
+        .map(|(t, l)| (0..seeds).filter(|&s| c.get(&t, &l, s).is_some()).count())
+        .sum::<usize>();
+    writeln!(
+        md,
+        "**Progress:** {done} of the grid's {total} student runs are cached{}.\n",
+        if done < total {
+            "; cells with fewer than the stated seeds say `n=`, and averages over tasks need every task"
+        } else {
+            ""
+        }
+    )
+    .unwrap();
+
     // Teachers and floors.
     writeln!(md, "## Normalisers\n").unwrap();
     writeln!(
