@@ -328,7 +328,7 @@ fn row_bounds(
 /// Answers `query` for `model`.
 ///
 /// The model is validated and every case checked against it first
-/// ([`super::property::check_query`]): a typed error, never a panic.
+/// (`check_query` in `property.rs`): a typed error, never a panic.
 pub fn check(model: &Model, query: &Query, opts: &Options) -> crate::Result<QueryResult> {
     model.validate()?;
     super::property::check_query(query, model)?;
