@@ -92,7 +92,7 @@ pub(crate) fn branch_and_bound(
 
 /// Halves `r` where width (relative to the whole `region`) times sensitivity
 /// (a central difference at the centre) is largest.
-pub(crate) fn split(
+fn split(
     r: &Bounds,
     region: &Bounds,
     probe: &mut Probe<'_>,

@@ -481,8 +481,15 @@ pub fn check(model: &Model, query: &Query, opts: &Options) -> crate::Result<Quer
                     ));
                 }
             }
-            // Split where width times sensitivity (of the clause's margin) is largest.
-            let (left, right) = super::bab::split(&r, &region, &mut probe, &full);
+            // Split the side that is widest relative to the case's box.
+            let i = (0..r.len())
+                .max_by(|a, b| {
+                    let rel =
+                        |i: usize| (r.hi[i] - r.lo[i]) / (region.hi[i] - region.lo[i]).max(1e-300);
+                    rel(*a).total_cmp(&rel(*b))
+                })
+                .unwrap_or(0);
+            let (left, right) = r.split(i);
             stack.push((left, depth + 1));
             stack.push((right, depth + 1));
         }
