@@ -8,7 +8,7 @@ use clap::{Args, Subcommand};
 
 use gpo_export::model::Model;
 use gpo_verify::bounds::certificate::Certificate;
-use gpo_verify::bounds::decimal::exact;
+use gpo_verify::bounds::decimal::{exact, exact_nested};
 use gpo_verify::bounds::query::{self, Answer};
 use gpo_verify::bounds::{certify, spec, vnnlib, Status};
 use gpo_verify::log::ros2::{read_ros2, JointField, Selection};
@@ -402,11 +402,6 @@ impl UnitsArg {
             UnitsArg::Normalised => vnnlib::Units::Normalised,
         }
     }
-}
-
-/// Hidden states as exact decimals (see `gpo_verify::bounds::decimal`).
-fn exact_nested(h: &[Vec<f32>]) -> Vec<Vec<f64>> {
-    h.iter().map(|r| exact(r)).collect()
 }
 
 /// `gpo verify bounds`'s exit code when nothing required was refuted but

@@ -150,10 +150,9 @@ pub fn lower(
         for (i, r) in ranges.iter().enumerate() {
             let Some(ls) = cur[i].as_mut() else { continue };
             for (j, range) in r.iter().enumerate() {
-                if let Some((lo, hi)) = range {
-                    let gj = grad[i].get(j).copied().unwrap_or(0.0);
-                    ls[j].k_lo = (ls[j].k_lo + eta * gj.signum() * f64::from(u8::from(gj != 0.0)))
-                        .clamp(*lo, *hi);
+                let gj = grad[i].get(j).copied().unwrap_or(0.0);
+                if let (Some((lo, hi)), true) = (range, gj != 0.0) {
+                    ls[j].k_lo = (ls[j].k_lo + eta * gj.signum()).clamp(*lo, *hi);
                 }
             }
         }

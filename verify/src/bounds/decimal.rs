@@ -12,6 +12,11 @@ pub fn exact(v: &[f32]) -> Vec<f64> {
     v.iter().map(|x| f64::from(*x)).collect()
 }
 
+/// The exact values of each row of `v` (hidden states), for printing.
+pub fn exact_nested(v: &[Vec<f32>]) -> Vec<Vec<f64>> {
+    v.iter().map(|r| exact(r)).collect()
+}
+
 /// `serialize_with` for a `Vec<f32>`.
 pub fn vec<S: serde::Serializer>(v: &[f32], s: S) -> Result<S::Ok, S::Error> {
     serde::Serialize::serialize(&exact(v), s)
@@ -19,8 +24,7 @@ pub fn vec<S: serde::Serializer>(v: &[f32], s: S) -> Result<S::Ok, S::Error> {
 
 /// `serialize_with` for a `Vec<Vec<f32>>`.
 pub fn nested<S: serde::Serializer>(v: &[Vec<f32>], s: S) -> Result<S::Ok, S::Error> {
-    let e: Vec<Vec<f64>> = v.iter().map(|r| exact(r)).collect();
-    serde::Serialize::serialize(&e, s)
+    serde::Serialize::serialize(&exact_nested(v), s)
 }
 
 #[cfg(test)]

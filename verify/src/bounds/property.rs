@@ -92,31 +92,7 @@ impl Property {
                 actions,
             });
         }
-        // One side per observation, or per window slot of a history model.
-        let d = model.obs_dim;
-        let window = model.history.unwrap_or(1) * d;
-        let expected = if self.obs_low.len() == window {
-            window
-        } else {
-            d
-        };
-        for (field, v) in [("obs_low", &self.obs_low), ("obs_high", &self.obs_high)] {
-            if v.len() != expected {
-                return Err(PropertyError::Length {
-                    property: property(),
-                    field: field.into(),
-                    len: v.len(),
-                    expected,
-                });
-            }
-            if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-                return Err(PropertyError::NotFinite {
-                    property: property(),
-                    field: format!("{field}[{i}]"),
-                    value: *x,
-                });
-            }
-        }
+        check_box(&self.name, &self.obs_low, &self.obs_high, model, "")?;
         for (field, x) in [("low", self.low), ("high", self.high)] {
             if !x.is_finite() {
                 return Err(PropertyError::NotFinite {
@@ -134,16 +110,49 @@ impl Property {
                 high: f64::from(self.high),
             });
         }
-        if let Some(i) = (0..expected).find(|&i| self.obs_low[i] > self.obs_high[i]) {
-            return Err(PropertyError::Empty {
-                property: property(),
-                field: format!("obs box [{i}]"),
-                low: self.obs_low[i],
-                high: self.obs_high[i],
-            });
-        }
         Ok(())
     }
+}
+
+/// Checks an observation box (fields named `{prefix}obs_low`, …): one
+/// finite, non-empty side per observation, or per window slot of a history
+/// model.
+fn check_box(
+    name: &str,
+    obs_low: &[f64],
+    obs_high: &[f64],
+    model: &Model,
+    prefix: &str,
+) -> Result<(), PropertyError> {
+    let d = model.obs_dim;
+    let window = model.history.unwrap_or(1) * d;
+    let expected = if obs_low.len() == window { window } else { d };
+    for (field, v) in [("obs_low", obs_low), ("obs_high", obs_high)] {
+        if v.len() != expected {
+            return Err(PropertyError::Length {
+                property: name.into(),
+                field: format!("{prefix}{field}"),
+                len: v.len(),
+                expected,
+            });
+        }
+        if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(PropertyError::NotFinite {
+                property: name.into(),
+                field: format!("{prefix}{field}[{i}]"),
+                value: *x,
+            });
+        }
+    }
+    if let Some(i) = (0..expected).find(|&i| obs_low[i] > obs_high[i]) {
+        return Err(PropertyError::Empty {
+            property: name.into(),
+            field: format!("{prefix}obs box [{i}]"),
+            low: obs_low[i],
+            high: obs_high[i],
+        });
+    }
+    Ok(())
 }
 
 /// Checks a query's cases against `model` as [`Property::check`] does a
@@ -151,51 +160,13 @@ impl Property {
 pub fn check_query(q: &super::query::Query, model: &Model) -> Result<(), PropertyError> {
     let outputs = super::query::output_dim(&model.head);
     for (i, c) in q.cases.iter().enumerate() {
-        // The box, through the property check (limits irrelevant here).
-        Property {
-            name: q.name.clone(),
-            action: 0,
-            low: 0.0,
-            high: 0.0,
-            obs_low: c.obs_low.clone(),
-            obs_high: c.obs_high.clone(),
-            required: true,
-        }
-        .check(model)
-        .map_err(|e| match e {
-            PropertyError::Length {
-                property,
-                field,
-                len,
-                expected,
-            } => PropertyError::Length {
-                property,
-                field: format!("case[{i}].{field}"),
-                len,
-                expected,
-            },
-            PropertyError::NotFinite {
-                property,
-                field,
-                value,
-            } => PropertyError::NotFinite {
-                property,
-                field: format!("case[{i}].{field}"),
-                value,
-            },
-            PropertyError::Empty {
-                property,
-                field,
-                low,
-                high,
-            } => PropertyError::Empty {
-                property,
-                field: format!("case[{i}].{field}"),
-                low,
-                high,
-            },
-            other => other,
-        })?;
+        check_box(
+            &q.name,
+            &c.obs_low,
+            &c.obs_high,
+            model,
+            &format!("case[{i}]."),
+        )?;
         for (j, row) in c.clause.iter().enumerate() {
             let field = format!("case[{i}].clause[{j}].a");
             if row.a.len() != outputs {
