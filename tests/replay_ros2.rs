@@ -10,6 +10,7 @@ mod support;
 use gpo_export::interp::Interpreter;
 use gpo_export::model::Model;
 use gpo_verify::log::ros2::{read_ros2, JointField, Selection};
+use gpo_verify::log::ReadOptions;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
@@ -68,7 +69,7 @@ fn decodes_float32_multi_array_and_joint_state_bit_exactly() {
         ),
         (sel("/policy/obs", &[]), sel("/joint_commands", &[Effort])),
     ] {
-        let r = read_ros2(&bag, &obs, &act).unwrap();
+        let r = read_ros2(&bag, &obs, &act, ReadOptions::default()).unwrap();
         assert_eq!(
             (r.obs_messages, r.action_messages, r.unpaired_actions),
             (STEPS, STEPS, 0)
@@ -85,14 +86,20 @@ fn decodes_float32_multi_array_and_joint_state_bit_exactly() {
         }
     }
     // Typed errors name the topic and what is wrong.
-    let e = read_ros2(&bag, &sel("/nope", &[]), &sel("/policy/action", &[]))
-        .unwrap_err()
-        .to_string();
+    let e = read_ros2(
+        &bag,
+        &sel("/nope", &[]),
+        &sel("/policy/action", &[]),
+        ReadOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("/nope") && e.contains("/joint_states"), "{e}");
     let e = read_ros2(
         &bag,
         &sel("/joint_states", &[]),
         &sel("/policy/action", &[]),
+        ReadOptions::default(),
     )
     .unwrap_err()
     .to_string();
@@ -109,6 +116,7 @@ fn pairing_skips_actions_without_a_fresh_observation() {
         &fixture("logs/ros2/policy.mcap"),
         &sel("/policy/action", &[]),
         &sel("/joint_states", &[Position]),
+        ReadOptions::default(),
     )
     .unwrap();
     assert_eq!(r.unpaired_actions, 1);
@@ -128,9 +136,16 @@ fn independent_python_reader_agrees() {
         &bag,
         &sel("/joint_states", &[Position, Velocity]),
         &sel("/joint_commands", &[Effort]),
+        ReadOptions::default(),
     )
     .unwrap();
-    let fa = read_ros2(&bag, &sel("/policy/obs", &[]), &sel("/policy/action", &[])).unwrap();
+    let fa = read_ros2(
+        &bag,
+        &sel("/policy/obs", &[]),
+        &sel("/policy/action", &[]),
+        ReadOptions::default(),
+    )
+    .unwrap();
     for i in 0..STEPS {
         let p = &py["/joint_states"][i];
         let cat: Vec<Value> = [

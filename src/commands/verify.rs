@@ -12,7 +12,7 @@ use gpo_verify::bounds::decimal::{exact, exact_nested};
 use gpo_verify::bounds::query::{self, Answer};
 use gpo_verify::bounds::{certify, spec, vnnlib, Status};
 use gpo_verify::log::ros2::{read_ros2, JointField, Selection};
-use gpo_verify::log::{read_log, LogError, Reference};
+use gpo_verify::log::{read_log_with, LogError, ReadOptions, Reference};
 use gpo_verify::replay::harness::CrateController;
 use gpo_verify::replay::{replay, Controller, InterpreterController, Report, Tolerance};
 
@@ -101,12 +101,43 @@ pub struct ReplayArgs {
         default_value = "effort"
     )]
     action_fields: Vec<JointField>,
+    /// Memory the log reader may use beyond the file itself (e.g. `512MiB`, `2GiB`): a quarter
+    /// for one decompressed chunk, half for the decoded steps, 16× in total decompression. A
+    /// larger log stops with exit 2 and says so.
+    #[arg(long, value_name = "SIZE", default_value = "256MiB", value_parser = parse_size)]
+    max_memory: u64,
     /// Also write the report as JSON.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
     /// Also write the report as JUnit XML (one test case).
     #[arg(long, value_name = "FILE")]
     junit: Option<PathBuf>,
+}
+
+/// Parses a byte count: digits with an optional `KiB`, `MiB` or `GiB` suffix.
+fn parse_size(s: &str) -> std::result::Result<u64, String> {
+    let t = s.trim();
+    let (digits, unit) = match t.find(|c: char| !c.is_ascii_digit()) {
+        Some(i) => t.split_at(i),
+        None => (t, ""),
+    };
+    let shift = match unit.trim() {
+        "" | "B" => 0,
+        "KiB" => 10,
+        "MiB" => 20,
+        "GiB" => 30,
+        other => {
+            return Err(format!(
+                "{s:?}: unit {other:?} is not one of B, KiB, MiB, GiB"
+            ))
+        }
+    };
+    let n: u64 = digits
+        .parse()
+        .map_err(|_| format!("{s:?} is not a byte count such as 512MiB"))?;
+    n.checked_mul(1u64 << shift)
+        .filter(|b| *b >= 1 << 20)
+        .ok_or_else(|| format!("{s:?}: give between 1MiB and 16EiB"))
 }
 
 /// Parses `--tolerance`.
@@ -154,6 +185,7 @@ pub fn run(cmd: &VerifyCommand) -> Result<ExitCode> {
 
 fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
     let given = args.tolerance.as_deref().map(parse_tolerance).transpose()?;
+    let opts = ReadOptions::with_max_memory(args.max_memory);
     // The steps, the model the log names, its reference kind, and a note for the report.
     let (steps, log_sha, reference, note) = match (&args.obs_topic, &args.action_topic) {
         (Some(obs), Some(action)) => {
@@ -165,6 +197,7 @@ fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
                 &args.log,
                 &sel(obs, &args.obs_fields),
                 &sel(action, &args.action_fields),
+                opts,
             )?;
             let note = format!(
                 "ROS 2 bag: {} observations on {obs}, {} actions on {action}, {} paired, {} actions without an observation",
@@ -176,7 +209,7 @@ fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
             (bag.steps, None, Reference::External, Some(note))
         }
         _ => {
-            let log = read_log(&args.log).map_err(|e| {
+            let log = read_log_with(&args.log, opts).map_err(|e| {
                 let hint = matches!(&e, LogError::Format { field, .. } if field == "metadata.gpo");
                 if hint {
                     anyhow::anyhow!("{e}\n  (for a ROS 2 bag, give --obs-topic and --action-topic)")

@@ -2,6 +2,8 @@
 
 use std::path::PathBuf;
 
+use super::container::{ScanError, ScanErrorKind};
+
 /// Why a log could not be read or written.
 ///
 /// `offset` is a byte offset into the file; `field` a path such as
@@ -40,6 +42,17 @@ pub enum LogError {
         /// What was wrong.
         reason: String,
     },
+    /// Reading on would pass a [`crate::log::ReadOptions`] limit (a chunk's
+    /// size, the total decompressed, or what the reader keeps).
+    #[error("{}: near byte {offset}: {reason}", path.display())]
+    Limit {
+        /// The file.
+        path: PathBuf,
+        /// Start of the record (or chunk) that would pass the limit.
+        offset: u64,
+        /// Which limit and by how much.
+        reason: String,
+    },
     /// The MCAP is sound but its content does not follow the `/gpo/step` format.
     #[error("{}: {field}: {reason}", path.display())]
     Format {
@@ -63,6 +76,29 @@ pub enum LogError {
 }
 
 impl LogError {
+    /// The error of a container walk that stopped early, for the file at `path` of `len` bytes.
+    pub(crate) fn from_scan(path: &std::path::Path, e: ScanError, len: u64) -> Self {
+        let path = path.to_path_buf();
+        match e.kind {
+            ScanErrorKind::Truncated => LogError::Truncated {
+                path,
+                offset: e.offset,
+                len,
+                reason: e.reason,
+            },
+            ScanErrorKind::Corrupt => LogError::Corrupt {
+                path,
+                offset: e.offset,
+                reason: e.reason,
+            },
+            ScanErrorKind::Limit => LogError::Limit {
+                path,
+                offset: e.offset,
+                reason: e.reason,
+            },
+        }
+    }
+
     /// A [`LogError::Format`] for `path`.
     pub(crate) fn format(
         path: &std::path::Path,

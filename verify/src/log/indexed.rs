@@ -15,7 +15,10 @@ use mcap::sans_io::{
     SummaryReaderOptions,
 };
 
-use super::container::{decompress_checked, guarded, ReadOptions, ScanError, ScanErrorKind};
+use super::container::{
+    check_chunk_records, check_section_layout, guarded, parse_checked, ChunkBuffer, ReadOptions,
+    ScanError, ScanErrorKind,
+};
 
 /// A schema from the summary: `(name, encoding, data)`.
 pub type SchemaEntry = (String, String, Vec<u8>);
@@ -54,11 +57,16 @@ fn corrupt(offset: u64, reason: impl Into<String>) -> ScanError {
     }
 }
 
+/// Bytes a kept message costs beyond its payload, for the retained limit.
+const MESSAGE_OVERHEAD: usize = 64;
+
 /// Footer layout from the end: opcode, length, summary_start, summary_offset_start, crc, magic.
 const FOOTER_AND_MAGIC: usize = 1 + 8 + 8 + 8 + 4 + 8;
 
-/// Checks the footer's summary CRC (over the summary section and the footer up to the CRC).
-fn check_summary_crc(bytes: &[u8]) -> Result<(), ScanError> {
+/// Checks the footer's summary CRC (over the summary section and the footer
+/// up to the CRC) and the layout of every summary record, before mcap's
+/// summary reader parses (and allocates for) them.
+fn check_summary(bytes: &[u8]) -> Result<(), ScanError> {
     let n = bytes.len();
     let footer = n
         .checked_sub(FOOTER_AND_MAGIC)
@@ -76,9 +84,6 @@ fn check_summary_crc(bytes: &[u8]) -> Result<(), ScanError> {
             .try_into()
             .unwrap_or_default(),
     );
-    if crc == 0 {
-        return Ok(());
-    }
     let start = if summary_start == 0 {
         footer as u64
     } else {
@@ -93,19 +98,22 @@ fn check_summary_crc(bytes: &[u8]) -> Result<(), ScanError> {
                 format!("summary_start {summary_start} lies outside the file"),
             )
         })?;
-    let got = crc32fast::hash(&bytes[start..footer + 25]);
-    if got != crc {
-        return Err(corrupt(
-            start as u64,
-            format!("summary CRC mismatch: footer {crc:08x}, data {got:08x}"),
-        ));
+    if crc != 0 {
+        let got = crc32fast::hash(&bytes[start..footer + 25]);
+        if got != crc {
+            return Err(corrupt(
+                start as u64,
+                format!("summary CRC mismatch: footer {crc:08x}, data {got:08x}"),
+            ));
+        }
     }
-    Ok(())
+    check_section_layout(&bytes[start..footer])
+        .map_err(|r| corrupt(start as u64, format!("summary: {r}")))
 }
 
 /// Reads `bytes` (a whole file) through its summary and chunk index.
 pub fn read_indexed(bytes: &[u8], opts: ReadOptions) -> Result<Indexed, ScanError> {
-    check_summary_crc(bytes)?;
+    check_summary(bytes)?;
     let limit = opts.record_length_limit;
     let summary = guarded(|| {
         let mut reader = SummaryReader::new_with_options(
@@ -141,6 +149,7 @@ pub fn read_indexed(bytes: &[u8], opts: ReadOptions) -> Result<Indexed, ScanErro
     .map_err(|r| corrupt(0, format!("summary: {r}")))?
     .ok_or_else(|| corrupt(0, "the file has no summary section"))?;
     // Every chunk the index names is checked by us before mcap decodes it.
+    let mut chunks = ChunkBuffer::new(opts);
     for ci in &summary.chunk_indexes {
         let at = ci.chunk_start_offset;
         let record = usize::try_from(at)
@@ -149,26 +158,24 @@ pub fn read_indexed(bytes: &[u8], opts: ReadOptions) -> Result<Indexed, ScanErro
             .and_then(|(s, len)| bytes.get(s..s.checked_add(len)?))
             .filter(|r| r.len() >= 9 && r[0] == op::CHUNK)
             .ok_or_else(|| corrupt(at, "chunk index points outside the file or not at a chunk"))?;
-        let record =
-            guarded(|| mcap::parse_record(op::CHUNK, &record[9..]).map(Record::into_owned))
-                .map_err(|r| corrupt(at, format!("chunk: {r}")))?;
+        let record = parse_checked(op::CHUNK, &record[9..])
+            .map_err(|r| corrupt(at, format!("chunk: {r}")))?;
         let Record::Chunk { header, data } = record else {
             return Err(corrupt(
                 at,
                 "chunk index points at a record that is not a chunk",
             ));
         };
-        if header.uncompressed_size > limit as u64 {
-            return Err(corrupt(
-                at,
-                format!(
-                    "chunk declares {} uncompressed bytes, above the limit",
-                    header.uncompressed_size
-                ),
-            ));
-        }
-        decompress_checked(&header, &data).map_err(|r| corrupt(at, format!("chunk: {r}")))?;
+        let plain = chunks
+            .decompress(&header, &data)
+            .map_err(|(kind, r)| ScanError {
+                kind,
+                offset: at,
+                reason: format!("chunk: {r}"),
+            })?;
+        check_chunk_records(plain).map_err(|r| corrupt(at, format!("chunk: {r}")))?;
     }
+    let mut kept = 0usize;
     let messages = guarded(|| {
         let mut reader = IndexedReader::new_with_options(
             &summary,
@@ -184,12 +191,29 @@ pub fn read_indexed(bytes: &[u8], opts: ReadOptions) -> Result<Indexed, ScanErro
                         .ok_or(mcap::McapError::BadIndex)?;
                     reader.insert_chunk_record_data(offset, data)?;
                 }
-                IndexedReadEvent::Message { header, data } => out.push((header, data.to_vec())),
+                IndexedReadEvent::Message { header, data } => {
+                    kept = kept.saturating_add(MESSAGE_OVERHEAD + data.len());
+                    if kept > opts.retained_limit {
+                        // Stop here; the count says why.
+                        return Ok(out);
+                    }
+                    out.push((header, data.to_vec()));
+                }
             }
         }
         Ok(out)
     })
     .map_err(|r| corrupt(0, format!("indexed read: {r}")))?;
+    if kept > opts.retained_limit {
+        return Err(ScanError {
+            kind: ScanErrorKind::Limit,
+            offset: 0,
+            reason: format!(
+                "the messages read so far take more than the {}-byte limit",
+                opts.retained_limit
+            ),
+        });
+    }
     Ok(Indexed {
         schemas: summary
             .schemas

@@ -7,15 +7,16 @@
 pub mod container;
 pub mod error;
 pub mod indexed;
+pub mod layout;
 pub mod meta;
 pub mod reader;
 pub mod ros2;
 pub mod step;
 pub mod writer;
 
-pub use container::ReadOptions;
+pub use container::{ReadOptions, DEFAULT_MAX_MEMORY};
 pub use error::LogError;
 pub use meta::{ActionKind, Driving, LogMeta, Reference};
-pub use reader::{read_log, read_log_bytes, Log, Partial};
+pub use reader::{read_log, read_log_bytes, read_log_with, Log, Partial};
 pub use step::Step;
 pub use writer::{Compression, Encoding, LogWriter, WriterOptions};

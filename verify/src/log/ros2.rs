@@ -19,7 +19,9 @@ use byteorder::{BigEndian, LittleEndian};
 use mcap::records::Record;
 use serde::Deserialize;
 
-use super::container::{scan, ReadOptions};
+use std::ops::ControlFlow;
+
+use super::container::{payload_len, walk, ReadOptions};
 use super::error::LogError;
 use super::step::{DecodeError, Step};
 
@@ -172,12 +174,17 @@ pub struct Ros2Steps {
 }
 
 /// Reads the two topics of a bag and pairs them into steps.
-pub fn read_ros2(path: &Path, obs: &Selection, action: &Selection) -> Result<Ros2Steps, LogError> {
+pub fn read_ros2(
+    path: &Path,
+    obs: &Selection,
+    action: &Selection,
+    opts: ReadOptions,
+) -> Result<Ros2Steps, LogError> {
     let bytes = std::fs::read(path).map_err(|source| LogError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    read_ros2_bytes(&bytes, path, obs, action)
+    read_ros2_bytes(&bytes, path, obs, action, opts)
 }
 
 /// [`read_ros2`] on bytes in memory (`path` names them in errors).
@@ -186,27 +193,61 @@ pub fn read_ros2_bytes(
     path: &Path,
     obs: &Selection,
     action: &Selection,
+    opts: ReadOptions,
 ) -> Result<Ros2Steps, LogError> {
-    let s = scan(bytes, ReadOptions::default());
-    if let Some(e) = s.error {
-        return Err(LogError::Corrupt {
-            path: path.to_path_buf(),
-            offset: e.offset,
-            reason: e.reason,
-        });
-    }
     let mut schemas = std::collections::BTreeMap::new();
     let mut channels = std::collections::BTreeMap::new();
-    for (_, r) in &s.records {
+    // The two topics' messages, `(channel, log_time, body)`, copied out in file order.
+    let mut kept_msgs: Vec<(u16, u64, Vec<u8>)> = Vec::new();
+    let mut kept = 0usize;
+    let mut problem = None;
+    let wanted = |topic: &str| topic == obs.topic || topic == action.topic;
+    let scan_error = walk(bytes, opts, &mut |offset, r| {
+        kept = kept.saturating_add(64 + payload_len(&r));
         match r {
             Record::Schema { header, .. } => {
                 schemas.insert(header.id, (header.name.clone(), header.encoding.clone()));
             }
             Record::Channel(c) => {
-                channels.insert(c.id, c.clone());
+                channels.insert(c.id, c);
             }
+            Record::Message { header, data } => match channels.get(&header.channel_id) {
+                None => {
+                    problem = Some(LogError::format(
+                        path,
+                        format!("channel[{}]", header.channel_id),
+                        format!(
+                            "the message at byte {offset} is on channel {}, which no channel record defines before it",
+                            header.channel_id
+                        ),
+                    ));
+                    return ControlFlow::Break(());
+                }
+                Some(c) if wanted(&c.topic) => {
+                    kept_msgs.push((header.channel_id, header.log_time, data.into_owned()));
+                }
+                Some(_) => kept -= 64 + data.len(),
+            },
             _ => {}
         }
+        if kept > opts.retained_limit {
+            problem = Some(LogError::Limit {
+                path: path.to_path_buf(),
+                offset,
+                reason: format!(
+                    "the bag's channels and the messages of its two topics would pass the {}-byte limit",
+                    opts.retained_limit
+                ),
+            });
+            return ControlFlow::Break(());
+        }
+        ControlFlow::Continue(())
+    });
+    if let Some(e) = problem {
+        return Err(e);
+    }
+    if let Some(e) = scan_error {
+        return Err(LogError::from_scan(path, e, bytes.len() as u64));
     }
     let resolve = |sel: &Selection| -> Result<(u16, Ros2Type), LogError> {
         let field = format!("topic[{}]", sel.topic);
@@ -262,26 +303,26 @@ pub fn read_ros2_bytes(
     // (log_time, values) per topic, in log-time order (stable: file order on ties).
     let mut obs_msgs: Vec<(u64, Vec<f32>)> = Vec::new();
     let mut act_msgs: Vec<(u64, Vec<f32>)> = Vec::new();
-    for r in s.messages_by_time() {
-        if let Record::Message { header, data } = r {
-            let (target, ty, sel, n) = if header.channel_id == obs_id {
-                (&mut obs_msgs, obs_ty, obs, 0)
-            } else if header.channel_id == act_id {
-                (&mut act_msgs, act_ty, action, 1)
-            } else {
-                continue;
-            };
-            let index = target.len();
-            let values = decode(ty, data, &sel.fields).map_err(|e| {
-                let kind = if n == 0 { "obs" } else { "action" };
-                LogError::format(
-                    path,
-                    format!("topic[{}].message[{index}]", sel.topic),
-                    format!("{kind}: {e}"),
-                )
-            })?;
-            target.push((header.log_time, values));
-        }
+    // Log-time order (stable: file order on ties), as an indexed reader delivers them.
+    kept_msgs.sort_by_key(|(_, t, _)| *t);
+    for (channel_id, log_time, data) in &kept_msgs {
+        let (target, ty, sel, n) = if *channel_id == obs_id {
+            (&mut obs_msgs, obs_ty, obs, 0)
+        } else if *channel_id == act_id {
+            (&mut act_msgs, act_ty, action, 1)
+        } else {
+            continue;
+        };
+        let index = target.len();
+        let values = decode(ty, data, &sel.fields).map_err(|e| {
+            let kind = if n == 0 { "obs" } else { "action" };
+            LogError::format(
+                path,
+                format!("topic[{}].message[{index}]", sel.topic),
+                format!("{kind}: {e}"),
+            )
+        })?;
+        target.push((*log_time, values));
     }
     let mut steps = Vec::new();
     let (mut next_obs, mut taken, mut unpaired) = (0usize, None::<usize>, 0usize);

@@ -1,0 +1,2 @@
+//! Helpers shared by the integration tests of gpo-verify.
+pub mod raw_mcap;
