@@ -15,8 +15,6 @@
 
 use std::path::Path;
 
-use sha2::{Digest, Sha256};
-
 use crate::model::{ActionHead, Model, Normalisation, Provenance};
 use crate::network::Layer;
 use crate::onnx::ImportError;
@@ -36,10 +34,7 @@ pub fn import_file(path: &Path) -> Result<(Model, NnetBox), ImportError> {
         path: path.to_path_buf(),
         source,
     })?;
-    let sha: String = Sha256::digest(text.as_bytes())
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect();
+    let sha = crate::document::sha256_hex(text.as_bytes());
     parse(&text, path, &sha)
 }
 

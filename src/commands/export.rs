@@ -93,10 +93,29 @@ fn default_name(out: &Path) -> String {
     }
 }
 
+/// A checkpoint `gpo train` wrote carries its training state beside the
+/// policy: before the policy is frozen, the two must agree (and the rest
+/// pass [`gpo_train::checkpoint::Checkpoint::check`]). An export-only
+/// checkpoint (format, task and policy alone) says nothing twice.
+fn check_training_state(path: &Path) -> Result<()> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let has_state = serde_json::from_str::<serde_json::Value>(&text)
+        .ok()
+        .is_some_and(|v| v.get("state").is_some() || v.get("config").is_some());
+    if has_state {
+        gpo_train::checkpoint::Checkpoint::load(path)?;
+    }
+    Ok(())
+}
+
 /// Runs `gpo export`.
 pub fn run(args: &ExportArgs) -> Result<ExitCode> {
     let model = match (&args.checkpoint, &args.model) {
-        (Some(c), _) => freeze::freeze_file(c)?,
+        (Some(c), _) => {
+            check_training_state(c)?;
+            freeze::freeze_file(c)?
+        }
         (None, Some(m)) => Model::load(m)?,
         (None, None) => anyhow::bail!("give --checkpoint or --model"),
     };

@@ -217,6 +217,10 @@ pub(crate) fn resume_trainer(dir: &Path, steps: Option<u64>) -> Result<Trainer> 
     let mut t = Trainer::resume(ckpt, &ckpt_path.display().to_string())?;
     if let Some(steps) = steps {
         t.cfg.total_steps = steps;
+        // DAgger's dataset grows with total_steps: the budget again.
+        t.cfg
+            .validate()
+            .with_context(|| format!("--steps {steps}"))?;
     }
     Ok(t)
 }

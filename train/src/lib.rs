@@ -67,12 +67,13 @@ pub enum TrainError {
         message: String,
     },
     /// A configuration value is out of range.
-    #[error("{path}: {source}")]
+    #[error("{path}: {problem}")]
     InvalidConfig {
         /// The file (or `--flag`) the configuration came from.
         path: String,
-        /// The key, its value and what it must be.
-        source: crate::config::ConfigError,
+        /// The key, its value and what it must be (not a `source`: the
+        /// message already says it, and a chain would say it twice).
+        problem: crate::config::ConfigError,
     },
     /// The task name is not known.
     #[error("unknown task {name:?}{}; `gpo tasks` lists them", suggestion.as_ref().map(|s| format!(" (did you mean {s:?}?)")).unwrap_or_default())]

@@ -143,10 +143,11 @@ impl Trainer {
     }
 
     fn build(cfg: TrainConfig, source: TeacherSource) -> Result<Self> {
-        cfg.validate().map_err(|source| TrainError::InvalidConfig {
-            path: "configuration".into(),
-            source,
-        })?;
+        cfg.validate()
+            .map_err(|problem| TrainError::InvalidConfig {
+                path: "configuration".into(),
+                problem,
+            })?;
         let env = make_env(&cfg)?;
         let spec = env.spec().clone();
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
@@ -186,6 +187,16 @@ impl Trainer {
 
     /// Continues a run from its checkpoint, bit-exactly.
     pub fn resume(ckpt: Checkpoint, path: &str) -> Result<Self> {
+        ckpt.check(path)?;
+        if ckpt.state.env_sha256.is_empty() {
+            return Err(TrainError::Checkpoint {
+                path: path.to_owned(),
+                message: "state.env_sha256: is missing (a checkpoint of an older gpo), so the \
+                          environment state cannot be trusted to resume from; it still \
+                          evaluates and exports"
+                    .into(),
+            });
+        }
         let cfg = ckpt.config;
         let mut env = make_env(&cfg)?;
         env.load_state(&ckpt.state.env)
@@ -361,14 +372,12 @@ impl Trainer {
     /// The checkpoint's policy section: the agent's, with the learner's
     /// observation window.
     pub fn policy_section(&self) -> gpo_export::checkpoint::PolicySection {
-        let mut p = self.agent.policy_section();
-        let k = self.cfg.history_len();
-        p.history = (k > 1).then_some(k);
-        p
+        crate::checkpoint::policy_section(&self.agent, &self.cfg)
     }
 
     /// The checkpoint of the current state.
     pub fn checkpoint(&self) -> Checkpoint {
+        let env = self.env.save_state();
         Checkpoint {
             view: CheckpointView {
                 format: CHECKPOINT_FORMAT.into(),
@@ -384,7 +393,8 @@ impl Trainer {
                 agent: self.agent.clone(),
                 adam: self.adam.clone(),
                 rng: self.rng.clone(),
-                env: self.env.save_state(),
+                env_sha256: crate::checkpoint::env_digest(&env),
+                env,
                 alpha: self.alpha,
                 iteration: self.iteration,
                 running_returns: self.running.clone(),

@@ -22,8 +22,6 @@
 use std::collections::HashSet;
 use std::path::Path;
 
-use sha2::{Digest, Sha256};
-
 use super::convert::Walk;
 use super::fold::fold_constants;
 use super::graph::{broadcast, node_label, vector_width, Ctx};
@@ -90,10 +88,7 @@ pub fn import_file(
         path: path.to_path_buf(),
         source,
     })?;
-    let sha: String = Sha256::digest(&bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect();
+    let sha = crate::document::sha256_hex(&bytes);
     import(&proto, path, &sha, opts)
 }
 

@@ -5,6 +5,7 @@
 //! defaults are in `presets.rs`, TOML reading and printing in `toml_io.rs`,
 //! range checks in `validate.rs`.
 
+pub mod budget;
 mod presets;
 mod toml_io;
 mod validate;

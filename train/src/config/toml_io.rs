@@ -85,10 +85,11 @@ impl TrainConfig {
         if memory_given && cfg.learner_kind() == Learner::Gru && !shared_given {
             cfg.shared = false;
         }
-        cfg.validate().map_err(|source| TrainError::InvalidConfig {
-            path: path.to_owned(),
-            source,
-        })?;
+        cfg.validate()
+            .map_err(|problem| TrainError::InvalidConfig {
+                path: path.to_owned(),
+                problem,
+            })?;
         Ok(cfg)
     }
 
@@ -161,10 +162,11 @@ impl TrainConfig {
         let mut cfg = Self::with_toml(&Self::defaults(&task, algo), text, path)?;
         cfg.task = task;
         cfg.algo = algo;
-        cfg.validate().map_err(|source| TrainError::InvalidConfig {
-            path: path.to_owned(),
-            source,
-        })?;
+        cfg.validate()
+            .map_err(|problem| TrainError::InvalidConfig {
+                path: path.to_owned(),
+                problem,
+            })?;
         Ok(cfg)
     }
 

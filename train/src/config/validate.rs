@@ -1,4 +1,10 @@
-//! Range checks that serde cannot express, each a [`ConfigError`] naming the key and its value.
+//! Range checks that serde cannot express, each a [`ConfigError`] naming the key and its value, then the size budget: the one validation every way in (`--config`, `--resume`, a checkpoint read by any command) goes through.
+//!
+//! Every field has a range, so no later arithmetic overflows and no clamp
+//! sees `min > max`; [`super::budget`] then estimates the memory the run
+//! would allocate (networks with their gradients and Adam moments, the
+//! rollout and minibatch buffers, the environments of training and
+//! evaluation, DAgger's dataset) before anything is allocated.
 
 use super::{Learner, TrainConfig};
 use crate::algo::gpo::InnerClip;
@@ -26,18 +32,41 @@ fn bad(field: &str, value: impl std::fmt::Display, expected: impl Into<String>) 
 }
 
 impl TrainConfig {
-    /// Range checks that serde cannot express; the first failing one.
+    /// Range checks that serde cannot express, then the memory budget; the first failing one.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let positive = [
-            ("num_envs", self.num_envs),
-            ("unroll", self.unroll),
-            ("epochs", self.epochs),
-            ("minibatches", self.minibatches),
+        self.check_ranges()?;
+        super::budget::check(self)
+    }
+
+    fn check_ranges(&self) -> Result<(), ConfigError> {
+        let counts = [
+            ("num_envs", self.num_envs, MAX_ENVS),
+            ("unroll", self.unroll, MAX_UNROLL),
+            ("epochs", self.epochs, MAX_EPOCHS),
+            ("minibatches", self.minibatches, usize::MAX),
+            ("eval_episodes", self.eval_episodes, MAX_EVAL_EPISODES),
         ];
-        for (name, v) in positive {
+        for (name, v, max) in counts {
             if v == 0 {
                 return Err(bad(name, 0, "must be at least 1"));
             }
+            if v > max {
+                return Err(bad(name, v, format!("must be at most {max}")));
+            }
+        }
+        if self.hidden.len() > MAX_LAYERS {
+            return Err(bad(
+                "hidden",
+                format!("{:?}", self.hidden),
+                format!("has {} layers; at most {MAX_LAYERS}", self.hidden.len()),
+            ));
+        }
+        if let Some(w) = self.hidden.iter().find(|w| **w == 0 || **w > MAX_WIDTH) {
+            return Err(bad(
+                "hidden",
+                format!("{:?}", self.hidden),
+                format!("has a layer of width {w}; each must be in 1..={MAX_WIDTH}"),
+            ));
         }
         if self.minibatches > self.num_envs * self.unroll {
             return Err(bad(
@@ -89,6 +118,21 @@ impl TrainConfig {
             }
         }
         if let Some(m) = &self.memory {
+            let too_wide = m.encoder.iter().chain(&m.head).any(|w| *w > MAX_WIDTH)
+                || m.gru > MAX_GRU
+                || m.encoder.len() + m.head.len() > MAX_LAYERS;
+            if too_wide {
+                return Err(bad(
+                    "memory",
+                    format!(
+                        "{{ encoder = {:?}, gru = {}, head = {:?} }}",
+                        m.encoder, m.gru, m.head
+                    ),
+                    format!(
+                        "widths must be at most {MAX_WIDTH} (gru at most {MAX_GRU}), layers at most {MAX_LAYERS}"
+                    ),
+                ));
+            }
             if m.encoder.is_empty() || m.encoder.contains(&0) || m.gru == 0 || m.head.contains(&0) {
                 return Err(bad(
                     "memory",
@@ -149,9 +193,7 @@ impl TrainConfig {
                 ),
             ));
         }
-        if !(self.lr > 0.0 && self.lr.is_finite()) {
-            return Err(bad("lr", self.lr, "must be positive and finite"));
-        }
+        self.check_reals()?;
         for (name, v) in [("gamma", self.gamma), ("gae_lambda", self.gae_lambda)] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(bad(name, v, "must be in [0, 1]"));
@@ -186,13 +228,6 @@ impl TrainConfig {
                 ));
             }
         }
-        if !(self.reward_scale > 0.0 && self.reward_scale.is_finite()) {
-            return Err(bad(
-                "reward_scale",
-                self.reward_scale,
-                "must be positive and finite",
-            ));
-        }
         match self.inner_clip {
             InnerClip::Delta(d) if !(0.0 < d && d < 1.0) => {
                 Err(bad("inner_clip.delta", d, "must be in (0, 1)"))
@@ -204,6 +239,94 @@ impl TrainConfig {
         }
     }
 }
+
+impl TrainConfig {
+    /// The real-valued hyperparameters: finite, and on the side of zero
+    /// (or inside the interval) where the losses are defined.
+    fn check_reals(&self) -> Result<(), ConfigError> {
+        let positive = [
+            ("lr", self.lr),
+            ("norm_eps", self.norm_eps),
+            ("kl_target", self.kl_target),
+            ("max_log_ratio", self.max_log_ratio),
+            ("reward_scale", self.reward_scale),
+        ];
+        for (name, v) in positive {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(bad(name, v, "must be positive and finite"));
+            }
+        }
+        let non_negative = [
+            ("vf_coef", self.vf_coef),
+            ("alpha_start", self.alpha_start),
+            ("advisor_alpha", self.advisor_alpha),
+        ];
+        for (name, v) in non_negative {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(bad(name, v, "must be finite and at least 0"));
+            }
+        }
+        for (name, v) in [("ent_coef", self.ent_coef), ("rl_coef", self.rl_coef)] {
+            if !v.is_finite() {
+                return Err(bad(name, v, "must be finite"));
+            }
+        }
+        for (name, v) in [("gamma", self.gamma), ("gae_lambda", self.gae_lambda)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(bad(name, v, "must be in [0, 1]"));
+            }
+        }
+        // PPO clips the ratio to [1 − ε, 1 + ε]: ε ≥ 1 would let it reach 0.
+        if !(self.clip_eps > 0.0 && self.clip_eps < 1.0) {
+            return Err(bad("clip_eps", self.clip_eps, "must be in (0, 1)"));
+        }
+        if self.max_grad_norm.is_nan() || self.max_grad_norm <= 0.0 {
+            return Err(bad(
+                "max_grad_norm",
+                self.max_grad_norm,
+                "must be positive (inf: no clipping)",
+            ));
+        }
+        if let Some(c) = self.norm_clip {
+            if !(c > 0.0 && c.is_finite()) {
+                return Err(bad("norm_clip", c, "must be positive and finite"));
+            }
+        }
+        if !(self.kl_factor >= 1.0 && self.kl_factor.is_finite()) {
+            return Err(bad(
+                "kl_factor",
+                self.kl_factor,
+                "must be finite and at least 1",
+            ));
+        }
+        if !(self.alpha_cap >= self.alpha_start && self.alpha_cap.is_finite()) {
+            return Err(bad(
+                "alpha_cap",
+                self.alpha_cap,
+                format!(
+                    "must be finite and at least alpha_start = {}",
+                    self.alpha_start
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Largest `num_envs`.
+pub const MAX_ENVS: usize = 65_536;
+/// Largest `unroll`.
+pub const MAX_UNROLL: usize = 1_000_000;
+/// Largest `epochs`: more passes over one iteration's data only overfit it.
+pub const MAX_EPOCHS: usize = 1_000;
+/// Largest `eval_episodes`.
+pub const MAX_EVAL_EPISODES: usize = 100_000;
+/// Largest width of a feed-forward layer.
+pub const MAX_WIDTH: usize = 65_536;
+/// Largest GRU hidden size.
+pub const MAX_GRU: usize = 16_384;
+/// Most layers in a network (`hidden`, or a recurrent encoder plus head).
+pub const MAX_LAYERS: usize = 32;
 
 #[cfg(test)]
 mod tests {

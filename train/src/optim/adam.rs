@@ -45,6 +45,54 @@ impl Adam {
         }
     }
 
+    /// Checks restored moments against the parameters they step (`lens`:
+    /// each parameter's length, in order): none before the first step, one
+    /// of the right length per parameter after it.
+    pub fn check_shapes(&self, lens: &[usize]) -> Result<(), String> {
+        if self.m.len() != self.v.len() {
+            return Err(format!(
+                "holds {} first moments and {} second moments",
+                self.m.len(),
+                self.v.len()
+            ));
+        }
+        if self.m.is_empty() {
+            return if self.t == 0 {
+                Ok(())
+            } else {
+                Err(format!("has taken {} steps but holds no moments", self.t))
+            };
+        }
+        if self.m.len() != lens.len() {
+            return Err(format!(
+                "holds moments for {} parameters, the networks have {}",
+                self.m.len(),
+                lens.len()
+            ));
+        }
+        for (i, ((m, v), n)) in self.m.iter().zip(&self.v).zip(lens).enumerate() {
+            if m.len() != *n || v.len() != *n {
+                return Err(format!(
+                    "parameter {i} has {n} entries but its moments {} and {}",
+                    m.len(),
+                    v.len()
+                ));
+            }
+        }
+        if let Some(i) = self
+            .v
+            .iter()
+            .flatten()
+            .position(|x| !(*x >= 0.0 && x.is_finite()))
+        {
+            return Err(format!(
+                "second moment {i} is {}; moments are finite and at least 0",
+                self.v.iter().flatten().nth(i).copied().unwrap_or(f64::NAN)
+            ));
+        }
+        Ok(())
+    }
+
     /// Scales all gradients so that their global norm is at most `max_norm`
     /// (as `torch.nn.utils.clip_grad_norm_`); returns the norm before.
     pub fn clip_grad_norm(params: &mut [&mut Param], max_norm: f64) -> f64 {
