@@ -187,6 +187,21 @@ fn certifies_and_refutes_a_trained_policy() {
     assert_eq!(code, 3, "{out}\n{err}");
     assert!(out.contains("UNKNOWN"), "{out}");
 
+    // Logs with a non-finite observation, for box_from_log (binary: JSON cannot carry them).
+    let read = gpo_verify::log::read_log(&log).unwrap();
+    for (name, j, v) in [("inf.mcap", 0, f32::INFINITY), ("nan.mcap", 1, f32::NAN)] {
+        let mut steps = read.steps.clone();
+        steps[3].obs[j] = v;
+        let opts = gpo_verify::log::WriterOptions {
+            encoding: gpo_verify::log::Encoding::Binary,
+            ..Default::default()
+        };
+        let mut w = gpo_verify::log::LogWriter::create(&d.join(name), &read.meta, opts).unwrap();
+        for s in &steps {
+            w.write(s).unwrap();
+        }
+        w.finish().unwrap();
+    }
     // Bad specs exit 2 and name the field.
     for (body, field) in [
         ("[[property]]\naction = 0\nlimits = [-1.0, 1.0]\nobs_low = [0.0, 1.0]\nobs_high = [1.0, 0.0]\n", "property[0].obs_low[1]"),
@@ -194,6 +209,10 @@ fn certifies_and_refutes_a_trained_policy() {
         ("[[property]]\naction = 0\nlimits = [1.0, -1.0]\nobs_low = [0.0, 0.0]\nobs_high = [1.0, 1.0]\n", "property[0].limits"),
         ("[[property]]\naction = 3\nlimits = [-1.0, 1.0]\nobs_low = [0.0, 0.0]\nobs_high = [1.0, 1.0]\n", "property[0].action"),
         ("[[property]]\naction = 0\nlimit = [-1.0, 1.0]\n", "limit"),
+        ("[options]\nmethods = []\n[[property]]\naction = 0\nlimits = [-1.0, 1.0]\nobs_low = [0.0, 0.0]\nobs_high = [1.0, 1.0]\n", "options.methods: is empty"),
+        ("[[query]]\nname = \"q\"\ncase = []\n", "query[0].case: is empty"),
+        ("[[property]]\naction = 0\nlimits = [-1.0, 1.0]\nbox_from_log = \"inf.mcap\"\n", "message[3] (episode 0, step 3) has obs[0] = inf"),
+        ("[[property]]\naction = 0\nlimits = [-1.0, 1.0]\nbox_from_log = \"nan.mcap\"\n", "has obs[1] = NaN"),
     ] {
         let bad = d.join("bad.toml");
         std::fs::write(&bad, body).unwrap();

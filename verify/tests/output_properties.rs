@@ -372,6 +372,51 @@ fn vnnlib_errors_name_the_line() {
     assert!(msg.contains("(xor …) is not supported"), "{msg}");
 }
 
+/// Hostile VNNLIB: nesting 20,000 deep used to overflow the stack (an
+/// abort), and 10⁵ assertions took quadratic time (3·10⁴ took 16 s).
+#[test]
+fn vnnlib_nesting_is_bounded_and_many_assertions_parse() {
+    let m = sum_diff();
+    let decl = "(declare-const X_0 Real)\n(declare-const X_1 Real)\n(declare-const Y_0 Real)\n";
+    let deep = format!(
+        "{decl}(assert {}(<= Y_0 1){})\n",
+        "(and ".repeat(20_000),
+        ")".repeat(20_000)
+    );
+    let e = vnnlib::parse(&deep, Path::new("deep.vnnlib"), &m, "p".into())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("line 4") && e.contains("nest deeper than 256 levels"),
+        "{e}"
+    );
+    let or_deep = deep.replace("(and ", "(or ");
+    assert!(vnnlib::parse(&or_deep, Path::new("deep.vnnlib"), &m, "p".into()).is_err());
+    // 10⁵ assertions, each one bound, all on one box: one case.
+    let mut many = decl.to_string();
+    for k in 0..100_000 {
+        let x = k % 2;
+        let v = 1.0 + (k / 2) as f64 * 1e-6;
+        many.push_str(&format!(
+            "(assert (<= X_{x} {v}))\n(assert (>= X_{x} -{v}))\n"
+        ));
+    }
+    many.push_str("(assert (>= Y_0 5))\n");
+    let q = vnnlib::parse(&many, Path::new("many.vnnlib"), &m, "p".into()).unwrap();
+    assert_eq!(q.cases.len(), 1);
+    assert_eq!(q.cases[0].obs_low, vec![-1.0, -1.0]);
+    assert_eq!(q.cases[0].obs_high, vec![1.0, 1.0]);
+    // A disjunction whose normal form explodes is refused by name, not built.
+    let mut wide = decl.to_string();
+    for _ in 0..20 {
+        wide.push_str("(assert (or (<= Y_0 1) (>= Y_0 2)))\n");
+    }
+    let e = vnnlib::parse(&wide, Path::new("wide.vnnlib"), &m, "p".into())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("exceeds 100000 cases"), "{e}");
+}
+
 #[test]
 fn cases_and_clauses_combine_as_a_disjunction() {
     // Two cases on disjoint boxes, only the second reachable.

@@ -166,6 +166,15 @@ pub fn load(path: &Path, model: &Model) -> Result<Spec, SpecError> {
     let mut options = Options::default();
     if let Some(o) = raw.options {
         if let Some(m) = o.methods {
+            if m.is_empty() {
+                return Err(err(
+                    "options.methods",
+                    format!(
+                        "is empty: give at least one of {}",
+                        super::METHODS.join(", ")
+                    ),
+                ));
+            }
             options = options
                 .select(&m)
                 .map_err(|r| err("options.methods", r.to_string()))?;
@@ -308,6 +317,12 @@ pub fn load(path: &Path, model: &Model) -> Result<Spec, SpecError> {
     }
     for (qi, q) in raw.query.into_iter().enumerate() {
         let f = |x: &str| format!("query[{qi}].{x}");
+        if q.case.is_empty() {
+            return Err(err(
+                &f("case"),
+                "is empty: give at least one [[query.case]] (an input box and the clause its unsafe outputs satisfy)".into(),
+            ));
+        }
         let mut cases = Vec::new();
         for (ci, c) in q.case.into_iter().enumerate() {
             let g = |x: &str| f(&format!("case[{ci}].{x}"));
@@ -400,8 +415,21 @@ fn resolve_box(
             }
             let d = log.steps[0].obs.len();
             let (mut l, mut h) = (vec![f64::INFINITY; d], vec![f64::NEG_INFINITY; d]);
-            for s in &log.steps {
+            for (i, s) in log.steps.iter().enumerate() {
                 for (j, v) in s.obs.iter().enumerate().take(d) {
+                    // min/max would skip a NaN silently and an infinity
+                    // would become a box no bound can use.
+                    if !v.is_finite() {
+                        return Err(err(
+                            &f("box_from_log"),
+                            format!(
+                                "{}: message[{i}] (episode {}, step {}) has obs[{j}] = {v}; a box from a log needs finite observations",
+                                log_path.display(),
+                                s.episode,
+                                s.step
+                            ),
+                        ));
+                    }
                     l[j] = l[j].min(f64::from(*v));
                     h[j] = h[j].max(f64::from(*v));
                 }

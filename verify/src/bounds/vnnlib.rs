@@ -42,6 +42,12 @@ impl Sexp {
     }
 }
 
+/// Deepest nesting of parentheses accepted. VNN-COMP's files nest a few
+/// levels (`(assert (or (and (<= …) …) …))`); the bound keeps the
+/// recursive formula walk and the tree's drop far from the stack's limit.
+pub const MAX_DEPTH: usize = 256;
+
+/// Tokens into s-expressions, iteratively (one stack of open lists).
 fn parse_sexps(text: &str) -> Result<Vec<Sexp>, (usize, String)> {
     let mut stack: Vec<(Vec<Sexp>, usize)> = vec![(Vec::new(), 1)];
     let mut line = 1;
@@ -67,6 +73,12 @@ fn parse_sexps(text: &str) -> Result<Vec<Sexp>, (usize, String)> {
             }
             '(' => {
                 flush(&mut atom, &mut stack, line);
+                if stack.len() > MAX_DEPTH {
+                    return Err((
+                        line,
+                        format!("parentheses nest deeper than {MAX_DEPTH} levels"),
+                    ));
+                }
                 stack.push((Vec::new(), line));
             }
             ')' => {
@@ -138,6 +150,8 @@ struct Atom {
 type Dnf = Vec<Vec<Atom>>;
 
 const MAX_CASES: usize = 100_000;
+/// Most comparisons in the disjunctive normal form, over all its cases.
+const MAX_ATOMS: usize = 2_000_000;
 
 struct Parser<'a> {
     path: &'a Path,
@@ -227,13 +241,33 @@ impl Parser<'_> {
         }
     }
 
-    /// `a ∧ b` in disjunctive normal form (every pair of disjuncts), within [`MAX_CASES`].
-    fn conjoin(&self, a: &Dnf, b: &Dnf, line: usize) -> Result<Dnf, VnnlibError> {
-        if a.len() * b.len() > MAX_CASES {
+    /// `a ∧ b` in disjunctive normal form (every pair of disjuncts), within
+    /// [`MAX_CASES`] and [`MAX_ATOMS`]. A one-disjunct `b` (an assertion
+    /// that is a plain conjunction, the common case) is appended in place,
+    /// so `n` such assertions take time linear in `n`.
+    fn conjoin(&self, mut a: Dnf, mut b: Dnf, line: usize) -> Result<Dnf, VnnlibError> {
+        if a.len().saturating_mul(b.len()) > MAX_CASES {
             return Err(self.err(
                 line,
                 format!("the disjunctive normal form exceeds {MAX_CASES} cases"),
             ));
+        }
+        let atoms = |d: &Dnf| d.iter().map(Vec::len).sum::<usize>();
+        let total = atoms(&a)
+            .saturating_mul(b.len())
+            .saturating_add(atoms(&b).saturating_mul(a.len()));
+        if total > MAX_ATOMS {
+            return Err(self.err(
+                line,
+                format!("the disjunctive normal form exceeds {MAX_ATOMS} comparisons"),
+            ));
+        }
+        if b.len() == 1 {
+            let e = b.pop().unwrap_or_default();
+            for c in &mut a {
+                c.extend(e.iter().cloned());
+            }
+            return Ok(a);
         }
         Ok(a.iter()
             .flat_map(|c| b.iter().map(move |e| c.iter().chain(e).cloned().collect()))
@@ -252,7 +286,7 @@ impl Parser<'_> {
             "and" => {
                 let mut acc: Dnf = vec![vec![]];
                 for a in args {
-                    acc = self.conjoin(&acc, &self.formula(a)?, *line)?;
+                    acc = self.conjoin(acc, self.formula(a)?, *line)?;
                 }
                 Ok(acc)
             }
@@ -260,6 +294,12 @@ impl Parser<'_> {
                 let mut acc = Vec::new();
                 for a in args {
                     acc.extend(self.formula(a)?);
+                    if acc.len() > MAX_CASES {
+                        return Err(self.err(
+                            *line,
+                            format!("the disjunctive normal form exceeds {MAX_CASES} cases"),
+                        ));
+                    }
                 }
                 Ok(acc)
             }
@@ -418,7 +458,7 @@ pub fn parse(text: &str, path: &Path, model: &Model, name: String) -> Result<Que
                 }
             }
             [Sexp::Atom(a, _), f] if a == "assert" => {
-                dnf = p.conjoin(&dnf, &p.formula(f)?, *line)?;
+                dnf = p.conjoin(dnf, p.formula(f)?, *line)?;
             }
             _ => {
                 return Err(p.err(
