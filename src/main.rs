@@ -89,6 +89,8 @@ fn help_markdown() -> anyhow::Result<ExitCode> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Ctrl-C mid-write must not leave temporary files behind.
+    commands::interrupt::install_at_start();
     let result = match cli.command {
         Command::Pipeline(args) => commands::pipeline::run(&args),
         Command::Train(args) => commands::train::run(&args),

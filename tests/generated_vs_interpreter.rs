@@ -171,6 +171,40 @@ fn gru_with_non_finite_observations_picks_a_valid_action() {
     }
 }
 
+/// `try_act` refuses a non-finite observation and leaves a recurrent and a
+/// history controller exactly where they were: the next steps' actions and
+/// the GRU state are those of a run that never saw it.
+#[test]
+fn try_act_keeps_recurrent_and_history_state_through_a_bad_observation() {
+    use gpo_runtime::NonFinite;
+    let obs =
+        |k: usize| -> [f32; 6] { core::array::from_fn(|i| ((i + 3 * k) as f32 * 0.37).sin()) };
+    let (mut clean, mut faulty) = (GruController::new(), GruController::new());
+    for k in 0..6 {
+        let want = clean.act(&obs(k));
+        let mut bad = obs(k);
+        bad[k % 6] = [f32::NAN, f32::INFINITY][k % 2];
+        assert_eq!(faulty.try_act(&bad), Err(NonFinite { index: k % 6 }));
+        assert_eq!(faulty.try_act(&obs(k)), Ok(want));
+        assert_eq!(
+            faulty.state().map(f32::to_bits),
+            clean.state().map(f32::to_bits)
+        );
+    }
+    let hobs = |k: usize| -> [f32; fixture_history::OBS_DIM] {
+        core::array::from_fn(|i| ((i + 5 * k) as f32 * 0.21).cos())
+    };
+    let (mut clean, mut faulty) = (HistoryController::new(), HistoryController::new());
+    for k in 0..5 {
+        let want = clean.act(&hobs(k));
+        let mut bad = hobs(k);
+        bad[0] = f32::NAN;
+        assert_eq!(faulty.try_act(&bad), Err(NonFinite { index: 0 }));
+        let got = faulty.try_act(&hobs(k)).unwrap();
+        assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits));
+    }
+}
+
 #[test]
 fn generated_constants_match_the_export_report() {
     for (name, weight_bytes, ram, macs) in [

@@ -111,3 +111,88 @@ fn resume_names_what_is_missing() {
     assert_eq!(code, 2);
     assert!(err.contains("--task") && err.contains("--resume"), "{err}");
 }
+
+/// Signals while a resumed run's start-up rewrites `metrics.jsonl` through
+/// a temporary sibling: each of 5 attempts waits until the temporary exists, then
+/// sends SIGINT twice. Every exit leaves no temporary file and a checkpoint
+/// that loads (before, the default signal action left `.metrics.jsonl.tmp-…`).
+#[test]
+fn signals_during_start_up_leave_no_temporary_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let (code, _, err) = gpo(&[
+        "train",
+        "--task",
+        "tigerdoor",
+        "--algo",
+        "gpo-clip",
+        "--steps",
+        "1024",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    // A long log makes the rewrite take a while.
+    let line = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let first = line.lines().next().unwrap().to_string();
+    let long: String = (0..50_000).map(|_| format!("{first}\n")).collect();
+    std::fs::write(run.join("metrics.jsonl"), long).unwrap();
+    let dotfiles = || -> Vec<String> {
+        std::fs::read_dir(&run)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with('.'))
+            .collect()
+    };
+    let mut caught = 0;
+    for attempt in 0..5 {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_gpo"))
+            .args([
+                "train",
+                "--resume",
+                run.to_str().unwrap(),
+                "--steps",
+                "1000000",
+                "--quiet",
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let start = Instant::now();
+        let seen = loop {
+            if !dotfiles().is_empty() {
+                break true;
+            }
+            if child.try_wait().unwrap().is_some() || start.elapsed() > Duration::from_secs(30) {
+                break false;
+            }
+        };
+        for _ in 0..2 {
+            let _ = Command::new("kill")
+                .args(["-INT", &child.id().to_string()])
+                .status();
+        }
+        let out = child.wait_with_output().unwrap();
+        if seen {
+            caught += 1;
+            assert_eq!(
+                out.status.code(),
+                Some(130),
+                "attempt {attempt}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        assert!(
+            dotfiles().is_empty(),
+            "attempt {attempt}: left {:?}",
+            dotfiles()
+        );
+        gpo_train::checkpoint::Checkpoint::load(&run.join("checkpoint.json")).unwrap();
+    }
+    assert!(
+        caught >= 3,
+        "only {caught} of 10 attempts signalled mid-write"
+    );
+}

@@ -64,5 +64,6 @@ pub mod onnx;
 pub mod output;
 pub mod reference;
 pub mod report;
+pub mod temporaries;
 
 pub use error::{ExportError, ModelError, Result};

@@ -35,8 +35,7 @@ fn sibling(target: &Path, tag: &str) -> Result<PathBuf> {
     Ok(target.with_file_name(tmp))
 }
 
-fn write_synced(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut f = fs::File::create(path).map_err(io(path))?;
+fn write_synced(mut f: fs::File, path: &Path, bytes: &[u8]) -> Result<()> {
     f.write_all(bytes).map_err(io(path))?;
     f.sync_all().map_err(io(path))
 }
@@ -61,14 +60,16 @@ pub fn write_dir(dir: &Path, files: &[(PathBuf, Vec<u8>)], overwrite: bool) -> R
     let parent = parent_of(dir);
     fs::create_dir_all(parent).map_err(io(parent))?;
     let tmp = sibling(dir, "tmp")?;
+    let (_, _token) =
+        crate::temporaries::create(|| fs::create_dir(&tmp).map(|()| ((), tmp.clone())))
+            .map_err(io(&tmp))?;
     let staged = (|| {
-        fs::create_dir(&tmp).map_err(io(&tmp))?;
         for (rel, bytes) in files {
             let path = tmp.join(rel);
             if let Some(p) = path.parent() {
                 fs::create_dir_all(p).map_err(io(p))?;
             }
-            write_synced(&path, bytes)?;
+            write_synced(fs::File::create(&path).map_err(io(&path))?, &path, bytes)?;
         }
         Ok(())
     })();
@@ -78,6 +79,7 @@ pub fn write_dir(dir: &Path, files: &[(PathBuf, Vec<u8>)], overwrite: bool) -> R
     }
     if dir.exists() {
         let old = sibling(dir, "old")?;
+        let _aside = crate::temporaries::set_aside(&old, dir);
         if let Err(e) = fs::rename(dir, &old).map_err(io(dir)) {
             let _ = fs::remove_dir_all(&tmp);
             return Err(e);
@@ -107,7 +109,10 @@ pub fn write_file(path: &Path, bytes: &[u8], overwrite: bool) -> Result<()> {
     let parent = parent_of(path);
     fs::create_dir_all(parent).map_err(io(parent))?;
     let tmp = sibling(path, "tmp")?;
-    if let Err(e) = write_synced(&tmp, bytes) {
+    let (f, _token) =
+        crate::temporaries::create(|| fs::File::create(&tmp).map(|f| (f, tmp.clone())))
+            .map_err(io(&tmp))?;
+    if let Err(e) = write_synced(f, &tmp, bytes) {
         let _ = fs::remove_file(&tmp);
         return Err(e);
     }

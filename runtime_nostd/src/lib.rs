@@ -53,4 +53,4 @@ pub mod history;
 pub mod normalize;
 pub mod policy;
 
-pub use policy::Policy;
+pub use policy::{first_non_finite, NonFinite, Policy};

@@ -286,7 +286,7 @@ pub(crate) fn train_loop(
             )
         })
         .collect();
-    interrupt::install();
+    let _graceful = interrupt::install();
     let total = trainer.cfg.iterations();
     let bar = if quiet {
         ProgressBar::hidden()

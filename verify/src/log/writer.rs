@@ -51,6 +51,8 @@ pub struct WriterOptions {
 pub struct LogWriter {
     path: PathBuf,
     tmp: NamedTempFile,
+    /// Registers `tmp` for removal if a signal ends the process.
+    _token: gpo_export::temporaries::Token,
     mcap: Writer<BufWriter<File>>,
     channel: u16,
     meta: LogMeta,
@@ -100,7 +102,12 @@ impl LogWriter {
             use std::os::unix::fs::PermissionsExt;
             builder.permissions(std::fs::Permissions::from_mode(0o666));
         }
-        let tmp = builder.tempfile_in(dir).map_err(io)?;
+        let (tmp, token) = gpo_export::temporaries::create(|| {
+            let t = builder.tempfile_in(dir)?;
+            let p = t.path().to_owned();
+            Ok((t, p))
+        })
+        .map_err(io)?;
         let file = tmp.as_file().try_clone().map_err(io)?;
         let compression = match opts.compression {
             Compression::None => None,
@@ -135,6 +142,7 @@ impl LogWriter {
         Ok(LogWriter {
             path: path.to_path_buf(),
             tmp,
+            _token: token,
             mcap,
             channel,
             meta: meta.clone(),

@@ -40,6 +40,24 @@ pub struct Divergence {
     pub got: Vec<f32>,
 }
 
+/// The first observation with a NaN or infinite entry. The controller's
+/// action there is its head's documented fallback (a continuous action's
+/// midpoint, a categorical's first index), not a decision on data; the log
+/// matching it says nothing about the sensor that produced it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NonFiniteObs {
+    /// Position in the log.
+    pub index: usize,
+    /// The step's `episode`.
+    pub episode: u64,
+    /// The step's `step`.
+    pub step: u64,
+    /// The observation entry.
+    pub entry: usize,
+    /// Its value, `NaN`, `inf` or `-inf` (JSON has no number for them).
+    pub value: String,
+}
+
 /// The outcome of one replay.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Report {
@@ -73,6 +91,10 @@ pub struct Report {
     pub model_sha256: Option<String>,
     /// Seconds the controller spent producing all actions.
     pub controller_seconds: f64,
+    /// Steps whose observation has a NaN or infinite entry.
+    pub non_finite_obs: usize,
+    /// The first of them.
+    pub first_non_finite: Option<NonFiniteObs>,
     /// Every step within the tolerance (and at least one step compared).
     pub passed: bool,
 }
@@ -128,6 +150,18 @@ impl Report {
             }
         }
         let compared = steps.len().min(actions.len());
+        let mut bad_obs = steps[..compared].iter().enumerate().filter_map(|(i, s)| {
+            let entry = s.obs.iter().position(|v| !v.is_finite())?;
+            Some(NonFiniteObs {
+                index: i,
+                episode: s.episode,
+                step: s.step,
+                entry,
+                value: s.obs[entry].to_string(),
+            })
+        });
+        let first_non_finite = bad_obs.next();
+        let non_finite_obs = first_non_finite.iter().count() + bad_obs.count();
         Report {
             format: "gpo-replay-report",
             version: 1,
@@ -144,6 +178,8 @@ impl Report {
             log_model_sha256: None,
             model_sha256: None,
             controller_seconds: 0.0,
+            non_finite_obs,
+            first_non_finite,
             passed: mismatched == 0
                 && compared > 0
                 && compared == steps.len()
@@ -186,8 +222,19 @@ impl Report {
         })
     }
 
-    /// One line: passed or where it failed.
+    /// One line: passed or where it failed, and any non-finite observations.
     pub fn verdict(&self) -> String {
+        let base = self.verdict_of_actions();
+        match &self.first_non_finite {
+            None => base,
+            Some(n) => format!(
+                "{base}; WARNING: {} step(s) had a non-finite observation, first at step {} (episode {}, step {}): obs[{}] = {}, where the action is the head's fallback, not a decision",
+                self.non_finite_obs, n.index, n.episode, n.step, n.entry, n.value
+            ),
+        }
+    }
+
+    fn verdict_of_actions(&self) -> String {
         match (&self.first_divergence, self.passed) {
             (_, true) => format!("PASS: {} steps, {} episodes, {}", self.steps, self.episodes, self.tolerance_text),
             (Some(d), false) => format!(
@@ -205,7 +252,11 @@ impl Report {
             Some(p) if !p.as_os_str().is_empty() => p,
             _ => Path::new("."),
         };
-        let mut tmp = tempfile::NamedTempFile::new_in(dir)?;
+        let (mut tmp, _token) = gpo_export::temporaries::create(|| {
+            let t = tempfile::NamedTempFile::new_in(dir)?;
+            let p = t.path().to_owned();
+            Ok((t, p))
+        })?;
         std::io::Write::write_all(&mut tmp, text.as_bytes())?;
         tmp.persist(path).map_err(|e| e.error)?;
         Ok(())
@@ -255,5 +306,48 @@ impl fmt::Display for Report {
             writeln!(f, "  got      {:?}", d.got)?;
         }
         write!(f, "{}", self.verdict())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    fn step(i: u64, obs: Vec<f32>, action: f32) -> Step {
+        Step {
+            log_time: i,
+            episode: 0,
+            step: i,
+            obs,
+            action: vec![action],
+            applied: None,
+            state: None,
+            reward: None,
+            done: None,
+        }
+    }
+
+    #[test]
+    fn non_finite_observations_are_reported_even_when_the_actions_match() {
+        let steps = vec![
+            step(0, vec![0.5, 1.0], 0.25),
+            step(1, vec![f32::NAN, 1.0], 0.0),
+            step(2, vec![0.5, f32::INFINITY], 0.0),
+        ];
+        let actions: Vec<Vec<f32>> = steps.iter().map(|s| s.action.clone()).collect();
+        let r = Report::compare(&steps, &actions, &[true, false, false], Tolerance::Exact);
+        assert!(r.passed);
+        assert_eq!(r.non_finite_obs, 2);
+        let n = r.first_non_finite.as_ref().unwrap();
+        assert_eq!((n.index, n.entry, n.value.as_str()), (1, 0, "NaN"));
+        let v = r.verdict();
+        assert!(
+            v.starts_with("PASS") && v.contains("WARNING: 2 step(s)"),
+            "{v}"
+        );
+        assert!(r.to_json().contains("\"non_finite_obs\": 2"));
+        let clean = Report::compare(&steps[..1], &actions[..1], &[true], Tolerance::Exact);
+        assert!(!clean.verdict().contains("WARNING") && clean.first_non_finite.is_none());
     }
 }
