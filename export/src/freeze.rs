@@ -29,6 +29,18 @@ pub fn freeze_file(path: &Path) -> Result<Model> {
     freeze(&view, &source.sha256).map_err(|e| ExportError::invalid(path, e))
 }
 
+/// [`freeze_file`] on bytes already in memory (`path` is only used in messages).
+pub fn freeze_bytes(bytes: &[u8], path: &Path) -> Result<Model> {
+    let view: CheckpointView = crate::document::decode(
+        path,
+        bytes,
+        crate::checkpoint::CHECKPOINT_FORMAT,
+        crate::checkpoint::CHECKPOINT_VERSION,
+    )?;
+    view.validate().map_err(|e| ExportError::invalid(path, e))?;
+    freeze(&view, &crate::document::sha256_hex(bytes)).map_err(|e| ExportError::invalid(path, e))
+}
+
 /// Freezes the learner of a validated checkpoint view.
 pub fn freeze(view: &CheckpointView, checkpoint_sha256: &str) -> Result<Model, ModelError> {
     view.validate()?;

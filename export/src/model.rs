@@ -409,6 +409,16 @@ impl Model {
         Ok(model)
     }
 
+    /// Decodes and validates `model.json` bytes already in memory (`path`
+    /// is only used in messages).
+    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Model> {
+        let model: Model = document::decode(path, bytes, MODEL_FORMAT, MODEL_VERSION)?;
+        model
+            .validate()
+            .map_err(|e| ExportError::invalid(path, e))?;
+        Ok(model)
+    }
+
     /// Validates and writes `model.json` atomically.
     pub fn save(&self, path: &Path, overwrite: bool) -> Result<()> {
         self.validate().map_err(|e| ExportError::invalid(path, e))?;

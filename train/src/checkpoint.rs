@@ -103,6 +103,14 @@ impl Checkpoint {
         Ok(c)
     }
 
+    /// [`Checkpoint::load`] on bytes already in memory (`path` is only used in messages).
+    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Checkpoint> {
+        let c: Checkpoint =
+            gpo_export::document::decode(path, bytes, CHECKPOINT_FORMAT, CHECKPOINT_VERSION)?;
+        c.check(&path.display().to_string())?;
+        Ok(c)
+    }
+
     /// The checks every way in runs (resume, eval, rollout, export, a
     /// teacher): the config's validation, and agreement of everything the
     /// file says twice. `path` names the file in errors.

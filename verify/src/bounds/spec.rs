@@ -152,13 +152,23 @@ pub struct Spec {
 
 /// Reads and validates `path` against `model`.
 pub fn load(path: &Path, model: &Model) -> Result<Spec, SpecError> {
+    let text = std::fs::read_to_string(path).map_err(|e| SpecError {
+        path: path.to_path_buf(),
+        field: "(file)".into(),
+        reason: e.to_string(),
+    })?;
+    parse(&text, path, model)
+}
+
+/// Validates spec text against `model`; `path` names it in errors and
+/// anchors `box_from_log` paths.
+pub fn parse(text: &str, path: &Path, model: &Model) -> Result<Spec, SpecError> {
     let err = |field: &str, reason: String| SpecError {
         path: path.to_path_buf(),
         field: field.to_string(),
         reason,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| err("(file)", e.to_string()))?;
-    let de = toml::Deserializer::new(&text);
+    let de = toml::Deserializer::new(text);
     let raw: RawSpec = serde_path_to_error::deserialize(de).map_err(|e| {
         let field = e.path().to_string();
         err(&field, e.into_inner().message().trim().to_string())
