@@ -1,7 +1,8 @@
 //! Regenerates `docs/results/hostile/`: a mutation campaign against every reader of untrusted bytes, through the `gpo` binary as a user runs it.
 //!
 //! `cargo build --release && cargo run --release --example hostile [-- N [SEED]]`
-//! (defaults: 300 mutants per reader, seed 1). Each reader's inputs are a
+//! (defaults: 300 mutants per reader, seed 1; `GPO_BIN` runs another build,
+//! `GPO_HOSTILE_OUT` writes its table elsewhere). Each reader's inputs are a
 //! valid fixture mutated by one of: a truncation, 1–8 bit flips, a random
 //! byte burst, a 4- or 8-byte window set to a huge length (`0xFFFFFFF0…`),
 //! a duplicated or deleted span, or (text formats) a number replaced by
@@ -380,7 +381,7 @@ fn main() {
         eprintln!("{} done ({:.0} s)", r.name, started.elapsed().as_secs_f64());
     }
     let mut doc = String::new();
-    writeln!(doc, "# Hostile-input campaign\n").unwrap();
+    writeln!(doc, "# Hostile-input campaign: {}\n", gpo.display()).unwrap();
     writeln!(doc, "Regenerate: `cargo build --release && cargo run --release --example hostile -- {n} {seed}` ({:.0} s on this machine).\n", started.elapsed().as_secs_f64()).unwrap();
     writeln!(doc, "Each reader's valid fixture (which itself passes), mutated {n} times (seed {seed}) by a truncation, bit flips, a byte burst, a length field set to 0xFFFFFFF0…, a duplicated or deleted span, or a number replaced by an extreme; each mutant run through the `gpo` command shown in the first column under a 512 MiB address-space limit (`ulimit -v`, `MALLOC_ARENA_MAX=2`), 60 s timeout, peak RSS from GNU time. Exit 0 is success (the mutation left the input valid or harmless), 1 a failed check (a replay mismatch, a violated property), 2 bad input, 3 an unknown certificate; panics, aborts and timeouts are defects.\n").unwrap();
     doc.push_str(&table);
@@ -396,8 +397,13 @@ fn main() {
             writeln!(doc, "- {d}").unwrap();
         }
     }
-    std::fs::create_dir_all("docs/results/hostile").unwrap();
-    std::fs::write("docs/results/hostile/README.md", &doc).unwrap();
+    // GPO_HOSTILE_OUT writes elsewhere (the table of another build).
+    let out = std::env::var_os("GPO_HOSTILE_OUT")
+        .map_or_else(|| PathBuf::from("docs/results/hostile/README.md"), PathBuf::from);
+    if let Some(dir) = out.parent() {
+        std::fs::create_dir_all(dir).unwrap();
+    }
+    std::fs::write(&out, &doc).unwrap();
     print!("{doc}");
     if !defects.is_empty() {
         let keep = PathBuf::from("target/hostile-defects");
