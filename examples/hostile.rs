@@ -398,8 +398,10 @@ fn main() {
         }
     }
     // GPO_HOSTILE_OUT writes elsewhere (the table of another build).
-    let out = std::env::var_os("GPO_HOSTILE_OUT")
-        .map_or_else(|| PathBuf::from("docs/results/hostile/README.md"), PathBuf::from);
+    let out = std::env::var_os("GPO_HOSTILE_OUT").map_or_else(
+        || PathBuf::from("docs/results/hostile/README.md"),
+        PathBuf::from,
+    );
     if let Some(dir) = out.parent() {
         std::fs::create_dir_all(dir).unwrap();
     }
