@@ -1,4 +1,4 @@
-//! Training throughput, learning included: `gpo-clip` vs `ppo-asym` on TigerDoor, `cartpole-hard` and `repeat-previous-easy` (GRU learner), in one process.
+//! Training throughput, learning included: `gpo-clip` vs `ppo-asym` on TigerDoor, `cartpole-hard`, `repeat-previous-easy` and `cartpole-stateless` (GRU learners), in one process.
 //!
 //! `cargo bench --bench training [-- TASK]`. The two trainers alternate iteration by
 //! iteration, so load from the rest of the machine falls on both alike;
@@ -8,7 +8,7 @@
 use std::time::{Duration, Instant};
 
 use gpo_train::algo::Algo;
-use gpo_train::config::TrainConfig;
+use gpo_train::config::{Learner, TrainConfig};
 use gpo_train::trainer::Trainer;
 
 // As the CLI (see src/main.rs).
@@ -90,9 +90,12 @@ fn gru_vs_mlp() {
 /// Interleaves `gpo-clip` and `ppo-asym` on `task` (task defaults, no
 /// evaluation) for `iterations` iterations each; prints steps/s, where the
 /// time went, and the ratio of time per env step.
-fn compare(task: &str, iterations: usize) {
+fn compare(task: &str, learner: Option<Learner>, iterations: usize) {
     let make = |algo| {
         let mut c = TrainConfig::defaults(task, algo);
+        if let Some(kind) = learner {
+            c.set_learner(kind, None);
+        }
         c.total_steps = u64::MAX / 2;
         c.eval_every = 0;
         Trainer::new(c).unwrap()
@@ -113,7 +116,8 @@ fn compare(task: &str, iterations: usize) {
     }
     let rate = |i: usize| trainers[i].1.env_steps() as f64 / trainers[i].2.as_secs_f64();
     println!(
-        "{task} ({} hidden, {} envs × {} steps, {} epochs × {} minibatches):",
+        "{task}{} ({} hidden, {} envs × {} steps, {} epochs × {} minibatches):",
+        learner.map_or(String::new(), |l| format!(" with a {l:?} learner")),
         trainers[0]
             .1
             .cfg
@@ -147,13 +151,16 @@ fn main() {
     batched_vs_loop();
     gru_vs_mlp();
     let filter = std::env::args().nth(1).filter(|a| !a.starts_with('-'));
-    for (task, iterations) in [
-        ("tigerdoor", 60),
-        ("cartpole-hard", 60),
-        ("repeat-previous-easy", 30),
+    // The recurrent path twice: a memory task, and a rapier task whose
+    // learner is switched to a GRU (as `--learner gru` does).
+    for (task, learner, iterations) in [
+        ("tigerdoor", None, 60),
+        ("cartpole-hard", None, 60),
+        ("repeat-previous-easy", None, 30),
+        ("cartpole-stateless", Some(Learner::Gru), 30),
     ] {
         if filter.as_deref().is_none_or(|f| task.contains(f)) {
-            compare(task, iterations);
+            compare(task, learner, iterations);
         }
     }
 }

@@ -1,8 +1,8 @@
 //! `gpo rollout` → `gpo export` → `gpo verify replay`, from the CLI, on a checkpoint from `gpo train`.
 //!
 //! The real controller passes bit-exactly, through the interpreter and through
-//! the compiled generated crate; a controller with one weight moved by one ULP
-//! fails with exit code 1; bad input exits 2.
+//! the compiled generated crate; a controller with one weight moved by the
+//! fewest ULPs that alter an action fails with exit code 1; bad input exits 2.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod support;
@@ -11,6 +11,7 @@ use std::path::Path;
 
 use gpo_export::interp::Interpreter;
 use gpo_export::model::Model;
+use gpo_export::network::Layer;
 use gpo_verify::log::read_log;
 use gpo_verify::replay::episode_starts;
 use serde_json::Value;
@@ -26,52 +27,53 @@ fn p(path: &Path) -> &str {
     path.to_str().unwrap()
 }
 
-/// Writes `model` with one weight moved up by one ULP, at the first place
-/// (largest weights first, where one ULP is largest) where that changes an
-/// action on the log's observations. Most single-ULP changes alter no action
-/// at all: the tanh head's `(tanh(loc) + 1)` rounds away any change of `loc`
-/// below about 6e-8, and no replay can see a change that alters no action.
-fn perturb_one_ulp(model: &Path, log: &Path, out: &Path) -> String {
+/// Writes `model` with one weight moved up by the fewest ULPs that changes
+/// an action on the log's observations: 1, 2, 4, … ULPs, each tried on the
+/// 400 largest weights (where one ULP is largest) before the next. A change
+/// that alters no action is invisible to any replay, and most single-ULP
+/// changes alter none: the tanh head's `tanh(loc) + 1` rounds away any change
+/// of `loc` below about 6e-8, and a young policy's `loc` moves by less than
+/// that when a weight moves one ULP. Returns the place and the ULPs.
+fn perturb_fewest_ulps(model: &Path, log: &Path, out: &Path) -> (String, u32) {
     let steps = read_log(log).unwrap().steps;
     let starts = episode_starts(&steps);
-    let v: Value = serde_json::from_slice(&std::fs::read(model).unwrap()).unwrap();
-    let mut places: Vec<(f64, String)> = Vec::new();
-    for (l, layer) in v["layers"].as_array().unwrap().iter().enumerate() {
-        if layer["type"] != "dense" {
-            continue;
-        }
-        for (o, row) in layer["weight"].as_array().unwrap().iter().enumerate() {
-            for (i, w) in row.as_array().unwrap().iter().enumerate() {
-                places.push((
-                    w.as_f64().unwrap().abs(),
-                    format!("/layers/{l}/weight/{o}/{i}"),
-                ));
+    let base = Model::load(model).unwrap();
+    let mut places: Vec<(f32, usize, usize, usize)> = Vec::new();
+    for (l, layer) in base.layers.iter().enumerate() {
+        if let Layer::Dense { weight, .. } = layer {
+            for (o, row) in weight.iter().enumerate() {
+                for (i, w) in row.iter().enumerate() {
+                    places.push((w.abs(), l, o, i));
+                }
             }
         }
     }
     places.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let places = places.into_iter().take(400).map(|(_, p)| p);
-    for place in places {
-        let mut w = v.clone();
-        let x = w.pointer(&place).unwrap().as_f64().unwrap() as f32;
-        *w.pointer_mut(&place).unwrap() =
-            serde_json::json!(f64::from(f32::from_bits(x.to_bits() + 1)));
-        std::fs::write(out, serde_json::to_vec_pretty(&w).unwrap()).unwrap();
-        let mut interp = Interpreter::new(&Model::load(out).unwrap()).unwrap();
-        let differs = steps.iter().zip(&starts).any(|(s, start)| {
-            if *start {
-                interp.reset();
+    places.truncate(400);
+    for k in (0..12).map(|e| 1u32 << e) {
+        for &(_, l, o, i) in &places {
+            let mut m = base.clone();
+            let Layer::Dense { weight, .. } = &mut m.layers[l] else {
+                unreachable!("a dense place");
+            };
+            weight[o][i] = f32::from_bits(weight[o][i].to_bits() + k);
+            let mut interp = Interpreter::new(&m).unwrap();
+            let differs = steps.iter().zip(&starts).any(|(s, start)| {
+                if *start {
+                    interp.reset();
+                }
+                let a = interp.act(&s.obs).unwrap().to_vec();
+                a.iter()
+                    .zip(&s.action)
+                    .any(|(x, y)| x.to_bits() != y.to_bits())
+            });
+            if differs {
+                m.save(out, false).unwrap();
+                return (format!("/layers/{l}/weight/{o}/{i}"), k);
             }
-            let a = interp.act(&s.obs).unwrap().to_vec();
-            a.iter()
-                .zip(&s.action)
-                .any(|(x, y)| x.to_bits() != y.to_bits())
-        });
-        if differs {
-            return place;
         }
     }
-    panic!("none of the 400 largest weights alters an action on this log when moved one ULP");
+    panic!("no weight alters an action on this log when moved up to 2048 ULPs");
 }
 
 #[test]
@@ -133,10 +135,10 @@ fn rollout_export_replay_chain() {
         "{out}"
     );
 
-    // One weight one ULP off: both the model and its generated crate fail.
+    // One weight a few ULPs off: both the model and its generated crate fail.
     let bad_model = d.join("bad-model.json");
-    let place = perturb_one_ulp(&model, &log, &bad_model);
-    eprintln!("perturbed {place} by one ULP");
+    let (place, ulps) = perturb_fewest_ulps(&model, &log, &bad_model);
+    eprintln!("perturbed {place} by {ulps} ULP");
     let bad = d.join("bad");
     ok(&["export", "--model", p(&bad_model), "--out", p(&bad)]);
     let (bj, bx) = (d.join("bad.json"), d.join("bad.xml"));

@@ -73,6 +73,11 @@ pub fn tanh(x: f32) -> f32 {
 /// Largest `|tanh(x) − tanh_exact(x)|` over every f32 `x` (measured, see [`tanh`]).
 pub const TANH_MAX_ERROR: f64 = 4.0e-7;
 
+/// [`tanh`]'s `P₁…P₄`, for code that needs the same function in another form.
+pub const TANH_P: [f32; 4] = [TANH_P1, TANH_P2, TANH_P3, TANH_P4];
+/// [`tanh`]'s `Q₁…Q₄`.
+pub const TANH_Q: [f32; 4] = [TANH_Q1, TANH_Q2, TANH_Q3, TANH_Q4];
+
 // Coefficients from `python3 runtime_nostd/tools/fit_tanh.py`.
 const TANH_P1: f32 = 0.134_437_62;
 const TANH_P2: f32 = 0.003_570_720_6;

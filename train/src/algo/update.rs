@@ -588,10 +588,12 @@ mod tests {
         (g, st)
     }
 
+    /// Equal up to the networks' f32 arithmetic (passes run in f32; the
+    /// sums and the losses around them in f64).
     fn close(a: &[f64], b: &[f64]) -> bool {
         a.iter()
             .zip(b)
-            .all(|(x, y)| (x - y).abs() < 1e-12 * (1.0 + x.abs()))
+            .all(|(x, y)| (x - y).abs() < 1e-5 * (1.0 + x.abs()))
     }
 
     fn with(algo: Algo, bc: bool, rl: RlWeight) -> Spec {
@@ -663,7 +665,7 @@ mod tests {
         let bias = agent.learner.net.params().last().unwrap().grad.clone();
         for k in 0..3 {
             assert!(
-                (bias[k] - want[k]).abs() < 1e-12,
+                (bias[k] - want[k]).abs() < 1e-6,
                 "{k}: {} vs {}",
                 bias[k],
                 want[k]
@@ -847,13 +849,14 @@ mod tests {
             let p_pi = a.learner.predict(&inputs.learner);
             a.dist.kl(&p_mu, &p_pi).iter().sum::<f64>() / n as f64
         };
-        let h = 1e-6;
+        // A step well above the f32 passes' rounding.
+        let h = 1e-2;
         let (mut plus, mut minus) = (agent.clone(), agent.clone());
         plus.learner.net.params_mut()[0].value[(0, 0)] += h;
         minus.learner.net.params_mut()[0].value[(0, 0)] -= h;
         let fd = (loss(&plus) - loss(&minus)) / (2.0 * h);
         assert!(
-            (fd - analytic).abs() < 1e-6 * (1.0 + fd.abs()),
+            (fd - analytic).abs() < 1e-3 * (1.0 + fd.abs()),
             "{fd} vs {analytic}"
         );
     }
@@ -912,7 +915,7 @@ mod tests {
             let logp = agent.dist.log_prob(&p, &x);
             for (k, &i) in idx.iter().enumerate() {
                 assert!(
-                    (logp[k] - r.logp_behaviour[i]).abs() < 1e-9,
+                    (logp[k] - r.logp_behaviour[i]).abs() < 1e-5,
                     "sample {i}: {} vs {}",
                     logp[k],
                     r.logp_behaviour[i]
@@ -923,7 +926,7 @@ mod tests {
             let (v, _) = agent.critic.forward(&cx, seqs.critic.as_ref());
             for (k, &i) in idx.iter().enumerate() {
                 let (t, j) = (i / r.envs, i % r.envs);
-                assert!((v[k] - r.values[(t, j)]).abs() < 1e-9);
+                assert!((v[k] - r.values[(t, j)]).abs() < 1e-5);
             }
         }
     }

@@ -1,4 +1,4 @@
-//! Activations in f64 with their derivatives; the set and semantics mirror `gpo-runtime`.
+//! Activations with their derivatives, in exact f64 (the reference the f32 passes of [`super::dense`] are tested against); the set and semantics mirror `gpo-runtime`.
 
 use serde::{Deserialize, Serialize};
 
@@ -77,23 +77,6 @@ impl Act {
                 (t, 1.0 - t * t)
             }
             _ => (self.f(x), self.df(x)),
-        }
-    }
-
-    /// `z ← f(z)` and `d ← f'(z)` elementwise (`d` the same length as `z`),
-    /// dispatching once rather than per element.
-    pub fn apply_with_derivative(self, z: &mut [f64], d: &mut [f64]) {
-        fn each(z: &mut [f64], d: &mut [f64], g: impl Fn(f64) -> (f64, f64)) {
-            for (zv, dv) in z.iter_mut().zip(d.iter_mut()) {
-                (*zv, *dv) = g(*zv);
-            }
-        }
-        match self {
-            Act::Silu => each(z, d, |x| Act::Silu.f_df(x)),
-            Act::Tanh => each(z, d, |x| Act::Tanh.f_df(x)),
-            Act::Sigmoid => each(z, d, |x| Act::Sigmoid.f_df(x)),
-            Act::Relu => each(z, d, |x| Act::Relu.f_df(x)),
-            a => each(z, d, |x| a.f_df(x)),
         }
     }
 
@@ -181,22 +164,26 @@ impl Act {
     }
 }
 
+/// One of each activation, with parameters away from their defaults: what
+/// the tests sweep.
+#[cfg(test)]
+pub(crate) const EVERY: [Act; 7] = [
+    Act::Relu,
+    Act::LeakyRelu { alpha: 0.1 },
+    Act::Tanh,
+    Act::Sigmoid,
+    Act::Silu,
+    Act::Elu { alpha: 1.3 },
+    Act::Identity,
+];
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn derivatives_match_finite_differences() {
-        let all = [
-            Act::Relu,
-            Act::LeakyRelu { alpha: 0.1 },
-            Act::Tanh,
-            Act::Sigmoid,
-            Act::Silu,
-            Act::Elu { alpha: 1.3 },
-            Act::Identity,
-        ];
-        for f in all {
+        for f in EVERY {
             for k in -30..=30 {
                 let x = k as f64 * 0.17 + 0.013; // avoid the kink at 0
                 let h = 1e-6;

@@ -15,9 +15,9 @@ use nalgebra::DMatrix;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use super::dense;
 use super::mlp::orthogonal;
 use super::param::Param;
-use crate::dist::sigmoid;
 use gpo_export::network::Layer;
 
 /// How a batch of columns forms sequences.
@@ -46,28 +46,46 @@ pub struct Gru {
     pub b_hh: Param,
 }
 
-/// What the backward pass needs, each `[·, T·B]`.
+/// What the backward pass needs, each `[·, T·B]`, in f32 (the passes'
+/// arithmetic, see [`super::dense`]), with the weights they ran with.
 #[derive(Debug, Clone)]
 pub struct GruCache {
-    x: DMatrix<f64>,
+    w_ih: DMatrix<f32>,
+    w_hh: DMatrix<f32>,
+    x: DMatrix<f32>,
     /// The state entering each step, after its reset.
-    h_prev: DMatrix<f64>,
-    r: DMatrix<f64>,
-    z: DMatrix<f64>,
-    n: DMatrix<f64>,
+    h_prev: DMatrix<f32>,
+    r: DMatrix<f32>,
+    z: DMatrix<f32>,
+    n: DMatrix<f32>,
     /// `W_hn h + b_hn`.
-    gh_n: DMatrix<f64>,
+    gh_n: DMatrix<f32>,
     steps: usize,
     width: usize,
     reset: Vec<bool>,
 }
 
-fn affine(w: &DMatrix<f64>, b: &DMatrix<f64>, x: &DMatrix<f64>) -> DMatrix<f64> {
-    let mut y = w * x;
-    for mut col in y.column_iter_mut() {
-        col += b.column(0);
-    }
-    y
+/// `m` in f32.
+fn f32s(m: &DMatrix<f64>) -> DMatrix<f32> {
+    dense::to_f32_padded(m, m.nrows(), m.ncols())
+}
+
+/// `m` in f64.
+fn f64s(m: &DMatrix<f32>) -> DMatrix<f64> {
+    dense::top_rows_f64(m, m.nrows())
+}
+
+/// `a·bᵀ` for whole f32 matrices (a weight gradient).
+fn times_t(a: &DMatrix<f32>, b: &DMatrix<f32>) -> DMatrix<f32> {
+    let mut g = DMatrix::<f32>::zeros(a.nrows(), b.nrows());
+    let cols = g.ncols();
+    dense::gemm(
+        &mut g.columns_mut(0, cols),
+        &dense::cols(a, 0, a.ncols()),
+        &dense::cols_t(b, 0, b.ncols()),
+        0.0,
+    );
+    g
 }
 
 impl Gru {
@@ -117,10 +135,22 @@ impl Gru {
         let (t_n, b) = (seq.steps, seq.width);
         let hd = self.hidden();
         let total = t_n * b;
+        let (w_ih, w_hh) = (f32s(&self.w_ih.value), f32s(&self.w_hh.value));
+        let b_ih: Vec<f32> = self.b_ih.value.iter().map(|v| *v as f32).collect();
+        let b_hh: Vec<f32> = self.b_hh.value.iter().map(|v| *v as f32).collect();
+        let x = f32s(x);
         // The input projections of all steps in one product.
-        let gi_all = affine(&self.w_ih.value, &self.b_ih.value, x);
+        let mut gi_all = DMatrix::<f32>::zeros(3 * hd, total);
+        dense::affine(
+            &mut gi_all.columns_mut(0, total),
+            &w_ih,
+            &b_ih,
+            &dense::cols(&x, 0, total),
+        );
         let mut c = GruCache {
-            x: x.clone(),
+            w_ih,
+            w_hh,
+            x,
             h_prev: DMatrix::zeros(hd, total),
             r: DMatrix::zeros(hd, total),
             z: DMatrix::zeros(hd, total),
@@ -130,9 +160,9 @@ impl Gru {
             width: b,
             reset: seq.reset.clone(),
         };
-        let mut hs = DMatrix::zeros(hd, total);
-        let mut h = seq.h0.clone();
-        let mut gh = DMatrix::zeros(3 * hd, b);
+        let mut hs = DMatrix::<f32>::zeros(hd, total);
+        let mut h = f32s(&seq.h0);
+        let mut gh = DMatrix::<f32>::zeros(3 * hd, b);
         for t in 0..t_n {
             let at = t * b;
             for j in 0..b {
@@ -140,28 +170,39 @@ impl Gru {
                     h.column_mut(j).fill(0.0);
                 }
             }
-            gh.gemm(1.0, &self.w_hh.value, &h, 0.0);
+            dense::affine(
+                &mut gh.columns_mut(0, b),
+                &c.w_hh,
+                &b_hh,
+                &dense::cols(&h, 0, b),
+            );
             for j in 0..b {
                 let col = at + j;
+                let gi = &gi_all.as_slice()[col * 3 * hd..(col + 1) * 3 * hd];
+                let ghj = &gh.as_slice()[j * 3 * hd..(j + 1) * 3 * hd];
+                let hp = &h.as_slice()[j * hd..(j + 1) * hd];
+                let (gi_r, rest) = gi.split_at(hd);
+                let (gi_z, gi_n) = rest.split_at(hd);
+                let (gh_r, rest) = ghj.split_at(hd);
+                let (gh_z, gh_n) = rest.split_at(hd);
+                let range = col * hd..(col + 1) * hd;
+                let out = &mut hs.as_mut_slice()[range.clone()];
+                let cr = &mut c.r.as_mut_slice()[range.clone()];
+                let cz = &mut c.z.as_mut_slice()[range.clone()];
+                let cn = &mut c.n.as_mut_slice()[range.clone()];
+                let cg = &mut c.gh_n.as_mut_slice()[range.clone()];
+                let ch = &mut c.h_prev.as_mut_slice()[range];
                 for i in 0..hd {
-                    let ghr = gh[(i, j)] + self.b_hh.value[i];
-                    let ghz = gh[(hd + i, j)] + self.b_hh.value[hd + i];
-                    let ghn = gh[(2 * hd + i, j)] + self.b_hh.value[2 * hd + i];
-                    let r = sigmoid(gi_all[(i, col)] + ghr);
-                    let z = sigmoid(gi_all[(hd + i, col)] + ghz);
-                    let n = (gi_all[(2 * hd + i, col)] + r * ghn).tanh();
-                    let hp = h[(i, j)];
-                    c.h_prev[(i, col)] = hp;
-                    c.r[(i, col)] = r;
-                    c.z[(i, col)] = z;
-                    c.n[(i, col)] = n;
-                    c.gh_n[(i, col)] = ghn;
-                    hs[(i, col)] = (1.0 - z) * n + z * hp;
+                    let r = dense::sigmoid(gi_r[i] + gh_r[i]);
+                    let z = dense::sigmoid(gi_z[i] + gh_z[i]);
+                    let n = dense::tanh(gi_n[i] + r * gh_n[i]);
+                    (cr[i], cz[i], cn[i], cg[i], ch[i]) = (r, z, n, gh_n[i], hp[i]);
+                    out[i] = (1.0 - z) * n + z * hp[i];
                 }
             }
             h.copy_from(&hs.columns(at, b));
         }
-        (hs, c)
+        (f64s(&hs), c)
     }
 
     /// Backpropagation through time: accumulates the parameter gradients for
@@ -170,35 +211,53 @@ impl Gru {
     pub fn backward(&mut self, c: &GruCache, dhs: &DMatrix<f64>) -> DMatrix<f64> {
         let (t_n, b) = (c.steps, c.width);
         let hd = self.hidden();
+        let total = t_n * b;
+        let dhs = f32s(dhs);
         // Gate pre-activation gradients of every step; the weight gradients
         // are one product each after the loop.
-        let mut dgi_all = DMatrix::zeros(3 * hd, t_n * b);
-        let mut dgh_all = DMatrix::zeros(3 * hd, t_n * b);
-        let mut carry = DMatrix::zeros(hd, b);
-        let whh_t = self.w_hh.value.transpose();
+        let mut dgi_all = DMatrix::<f32>::zeros(3 * hd, total);
+        let mut dgh_all = DMatrix::<f32>::zeros(3 * hd, total);
+        let mut carry = DMatrix::<f32>::zeros(hd, b);
+        let whh_t = dense::cols_t(&c.w_hh, 0, c.w_hh.ncols());
         for t in (0..t_n).rev() {
             let at = t * b;
-            let mut dh_prev = DMatrix::zeros(hd, b);
+            let mut dh_prev = DMatrix::<f32>::zeros(hd, b);
             for j in 0..b {
                 let col = at + j;
+                let gi = &mut dgi_all.as_mut_slice()[col * 3 * hd..(col + 1) * 3 * hd];
+                let (gi_r, rest) = gi.split_at_mut(hd);
+                let (gi_z, gi_n) = rest.split_at_mut(hd);
+                let gh = &mut dgh_all.as_mut_slice()[col * 3 * hd..(col + 1) * 3 * hd];
+                let (gh_r, rest) = gh.split_at_mut(hd);
+                let (gh_z, gh_n) = rest.split_at_mut(hd);
+                let dh = &mut dh_prev.as_mut_slice()[j * hd..(j + 1) * hd];
+                let carry_j = &carry.as_slice()[j * hd..(j + 1) * hd];
+                let range = col * hd..(col + 1) * hd;
+                let d_out = &dhs.as_slice()[range.clone()];
+                let r = &c.r.as_slice()[range.clone()];
+                let z = &c.z.as_slice()[range.clone()];
+                let n = &c.n.as_slice()[range.clone()];
+                let ghn = &c.gh_n.as_slice()[range.clone()];
+                let hp = &c.h_prev.as_slice()[range];
                 for i in 0..hd {
-                    let g = dhs[(i, col)] + carry[(i, j)];
-                    let (rv, zv, nv) = (c.r[(i, col)], c.z[(i, col)], c.n[(i, col)]);
+                    let g = d_out[i] + carry_j[i];
+                    let (rv, zv, nv) = (r[i], z[i], n[i]);
                     let dn = g * (1.0 - zv);
-                    let dz = g * (c.h_prev[(i, col)] - nv);
-                    dh_prev[(i, j)] = g * zv;
+                    let dz = g * (hp[i] - nv);
+                    dh[i] = g * zv;
                     let da_n = dn * (1.0 - nv * nv);
-                    let da_r = da_n * c.gh_n[(i, col)] * rv * (1.0 - rv);
+                    let da_r = da_n * ghn[i] * rv * (1.0 - rv);
                     let da_z = dz * zv * (1.0 - zv);
-                    dgi_all[(i, col)] = da_r;
-                    dgi_all[(hd + i, col)] = da_z;
-                    dgi_all[(2 * hd + i, col)] = da_n;
-                    dgh_all[(i, col)] = da_r;
-                    dgh_all[(hd + i, col)] = da_z;
-                    dgh_all[(2 * hd + i, col)] = da_n * rv;
+                    (gi_r[i], gi_z[i], gi_n[i]) = (da_r, da_z, da_n);
+                    (gh_r[i], gh_z[i], gh_n[i]) = (da_r, da_z, da_n * rv);
                 }
             }
-            dh_prev.gemm(1.0, &whh_t, &dgh_all.columns(at, b), 1.0);
+            dense::gemm(
+                &mut dh_prev.columns_mut(0, b),
+                &whh_t,
+                &dense::cols(&dgh_all, at, b),
+                1.0,
+            );
             for j in 0..b {
                 if c.reset[at + j] {
                     dh_prev.column_mut(j).fill(0.0);
@@ -206,11 +265,18 @@ impl Gru {
             }
             carry = dh_prev;
         }
-        self.w_hh.grad += &dgh_all * c.h_prev.transpose();
-        self.b_hh.grad += dgh_all.column_sum();
-        self.w_ih.grad += &dgi_all * c.x.transpose();
-        self.b_ih.grad += dgi_all.column_sum();
-        self.w_ih.value.transpose() * dgi_all
+        dense::add_f32(&mut self.w_hh.grad, &times_t(&dgh_all, &c.h_prev));
+        dense::add_row_sums(&mut self.b_hh.grad, &dgh_all);
+        dense::add_f32(&mut self.w_ih.grad, &times_t(&dgi_all, &c.x));
+        dense::add_row_sums(&mut self.b_ih.grad, &dgi_all);
+        let mut dx = DMatrix::<f32>::zeros(c.w_ih.ncols(), total);
+        dense::gemm(
+            &mut dx.columns_mut(0, total),
+            &dense::cols_t(&c.w_ih, 0, c.w_ih.ncols()),
+            &dense::cols(&dgi_all, 0, total),
+            0.0,
+        );
+        f64s(&dx)
     }
 
     /// Parameters in a fixed order: `W_ih, W_hh, b_ih, b_hh`.
@@ -295,7 +361,9 @@ mod tests {
             p.zero_grad();
         }
         let dx = g.backward(&cache, &dhs);
-        let eps = 1e-6;
+        // The passes run in f32: a step well above their rounding, a
+        // tolerance that still fails any wrong term by orders of magnitude.
+        let eps = 1e-3;
         for pi in 0..4 {
             let len = g.params()[pi].len();
             for e in 0..len {
@@ -305,7 +373,7 @@ mod tests {
                 let fd = (loss(&plus, &x, &seq, &w) - loss(&minus, &x, &seq, &w)) / (2.0 * eps);
                 let an = g.params()[pi].grad[e];
                 assert!(
-                    (fd - an).abs() < 1e-6 * (1.0 + fd.abs()),
+                    (fd - an).abs() < 2e-3 * (1.0 + fd.abs()),
                     "param {pi}[{e}]: {fd} vs {an}"
                 );
             }
@@ -315,7 +383,7 @@ mod tests {
             xp[e] += eps;
             xm[e] -= eps;
             let fd = (loss(&g, &xp, &seq, &w) - loss(&g, &xm, &seq, &w)) / (2.0 * eps);
-            assert!((fd - dx[e]).abs() < 1e-6 * (1.0 + fd.abs()), "input {e}");
+            assert!((fd - dx[e]).abs() < 2e-3 * (1.0 + fd.abs()), "input {e}");
         }
     }
 
@@ -331,7 +399,7 @@ mod tests {
                 }
             }
             g.step(&x.columns(t * seq.width, seq.width).into_owned(), &mut h);
-            assert!((hs.columns(t * seq.width, seq.width) - &h).abs().max() < 1e-15);
+            assert!((hs.columns(t * seq.width, seq.width) - &h).abs().max() < 1e-6);
         }
         // Stream 1's states from step 2 on do not depend on its earlier inputs.
         let mut x2 = x.clone();

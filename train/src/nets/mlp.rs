@@ -6,6 +6,7 @@ use rand_distr_normal::standard_normal;
 use serde::{Deserialize, Serialize};
 
 use super::act::Act;
+use super::dense;
 use super::param::Param;
 use gpo_export::network::{Layer, Network};
 
@@ -39,13 +40,15 @@ pub struct Mlp {
     pub act_out: bool,
 }
 
-/// What the backward pass needs from the forward pass: each layer's input
-/// and, for hidden layers, the activation's derivative at its pre-activation
-/// (computed with the activation, so the backward pass needs no `exp`).
+/// What the backward pass needs from the forward pass, in f32: the
+/// weights it ran with, each layer's input and, for activated layers, the
+/// activation's derivative at its pre-activation (computed with the
+/// activation, so the backward pass needs no transcendental).
 #[derive(Debug, Clone)]
 pub struct MlpCache {
-    inputs: Vec<DMatrix<f64>>,
-    dact: Vec<DMatrix<f64>>,
+    weights: Vec<DMatrix<f32>>,
+    inputs: Vec<DMatrix<f32>>,
+    dact: Vec<DMatrix<f32>>,
 }
 
 /// Batches at least this wide are split in two halves that run on two rayon
@@ -55,7 +58,7 @@ const SPLIT_COLS: usize = 256;
 
 /// Runs `f(first_column, block)` on `m` as one block, or, when it has at
 /// least `SPLIT_COLS` columns, on its two halves in parallel.
-fn in_halves(m: &mut DMatrix<f64>, f: impl Fn(usize, &mut DMatrixViewMut<'_, f64>) + Sync) {
+fn in_halves(m: &mut DMatrix<f32>, f: impl Fn(usize, &mut DMatrixViewMut<'_, f32>) + Sync) {
     let n = m.ncols();
     if n >= SPLIT_COLS {
         let h = n / 2;
@@ -75,21 +78,6 @@ fn halves<T: Send>(n: usize, f: impl Fn(usize, usize) -> T + Sync) -> Vec<T> {
         vec![a, b]
     } else {
         vec![f(0, n)]
-    }
-}
-
-/// `z = W·x + b` into `z`'s columns `[at, at + width)`.
-fn affine(
-    z: &mut DMatrixViewMut<'_, f64>,
-    w: &DMatrix<f64>,
-    b: &DMatrix<f64>,
-    x: &DMatrix<f64>,
-    at: usize,
-) {
-    let width = z.ncols();
-    z.gemm(1.0, w, &x.columns(at, width), 0.0);
-    for mut col in z.column_iter_mut() {
-        col += b.column(0);
     }
 }
 
@@ -159,88 +147,139 @@ impl Mlp {
             .map_or(self.input_dim, |b| b.value.nrows())
     }
 
-    /// Forward pass keeping what [`Mlp::backward`] needs. `x` is `[in, B]`.
+    /// The f32 weights and biases the passes run with, every width padded
+    /// to [`dense::MIN_WIDTH`].
+    fn weights_f32(&self) -> (Vec<DMatrix<f32>>, Vec<Vec<f32>>) {
+        let weights = self
+            .weights
+            .iter()
+            .map(|w| {
+                let (r, c) = w.value.shape();
+                dense::to_f32_padded(&w.value, dense::padded(r), dense::padded(c))
+            })
+            .collect();
+        let biases = self
+            .biases
+            .iter()
+            .map(|b| {
+                let mut v: Vec<f32> = b.value.iter().map(|v| *v as f32).collect();
+                v.resize(dense::padded(v.len()), 0.0);
+                v
+            })
+            .collect();
+        (weights, biases)
+    }
+
+    /// Forward pass keeping what [`Mlp::backward`] needs. `x` is `[in, B]`;
+    /// the arithmetic is f32 (see [`dense`]).
     pub fn forward(&self, x: &DMatrix<f64>) -> (DMatrix<f64>, MlpCache) {
         let n = self.weights.len();
+        let (weights, biases) = self.weights_f32();
         let mut inputs = Vec::with_capacity(n);
         let mut dact = Vec::with_capacity(n);
-        let mut cur = x.clone();
-        for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
+        let mut cur = dense::to_f32_padded(x, dense::padded(x.nrows()), x.ncols());
+        for (l, (w, b)) in weights.iter().zip(&biases).enumerate() {
             let cols = cur.ncols();
-            let mut z = DMatrix::zeros(w.value.nrows(), cols);
-            if self.activated(l, n) {
-                let mut d = DMatrix::zeros(w.value.nrows(), cols);
-                let act = self.act;
-                let rows = z.nrows();
-                let run = |zs: &mut [f64], ds: &mut [f64], at: usize| {
-                    let mut view = DMatrixViewMut::from_slice(zs, rows, zs.len() / rows.max(1));
-                    affine(&mut view, &w.value, &b.value, &cur, at);
-                    act.apply_with_derivative(zs, ds);
-                };
-                if cols >= SPLIT_COLS {
-                    let h = cols / 2;
-                    let (za, zb) = z.as_mut_slice().split_at_mut(h * rows);
-                    let (da, db) = d.as_mut_slice().split_at_mut(h * rows);
-                    rayon::join(|| run(za, da, 0), || run(zb, db, h));
-                } else {
-                    run(z.as_mut_slice(), d.as_mut_slice(), 0);
+            let mut z = DMatrix::<f32>::zeros(w.nrows(), cols);
+            let act = self.activated(l, n).then_some(self.act);
+            let mut d = act.map(|_| DMatrix::<f32>::zeros(w.nrows(), cols));
+            let rows = w.nrows();
+            let run = |zs: &mut [f32], ds: Option<&mut [f32]>, at: usize| {
+                let width = zs.len() / rows.max(1);
+                let mut view = DMatrixViewMut::from_slice(zs, rows, width);
+                dense::affine(&mut view, w, b, &dense::cols(&cur, at, width));
+                if let Some(act) = act {
+                    dense::activate(act, zs, ds);
                 }
-                dact.push(d);
+            };
+            let ds = d.as_mut().map(|d| d.as_mut_slice());
+            if cols >= SPLIT_COLS {
+                let h = cols / 2;
+                let (za, zb) = z.as_mut_slice().split_at_mut(h * rows);
+                let (da, db) = match ds {
+                    Some(ds) => {
+                        let (a, b) = ds.split_at_mut(h * rows);
+                        (Some(a), Some(b))
+                    }
+                    None => (None, None),
+                };
+                rayon::join(|| run(za, da, 0), || run(zb, db, h));
             } else {
-                in_halves(&mut z, |at, block| {
-                    affine(block, &w.value, &b.value, &cur, at)
-                });
+                run(z.as_mut_slice(), ds, 0);
             }
+            dact.extend(d);
             inputs.push(cur);
             cur = z;
         }
-        (cur, MlpCache { inputs, dact })
+        (
+            dense::top_rows_f64(&cur, self.output_dim()),
+            MlpCache {
+                weights,
+                inputs,
+                dact,
+            },
+        )
     }
 
-    /// Forward pass without a cache (acting, evaluation).
+    /// Forward pass without a cache (acting, evaluation), the same f32
+    /// arithmetic as [`Mlp::forward`].
     pub fn predict(&self, x: &DMatrix<f64>) -> DMatrix<f64> {
         let n = self.weights.len();
-        let mut cur = x.clone();
-        for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
-            let act = self.act;
-            let mut z = DMatrix::zeros(w.value.nrows(), cur.ncols());
+        let (weights, biases) = self.weights_f32();
+        let mut cur = dense::to_f32_padded(x, dense::padded(x.nrows()), x.ncols());
+        for (l, (w, b)) in weights.iter().zip(&biases).enumerate() {
+            let act = self.activated(l, n).then_some(self.act);
+            let mut z = DMatrix::<f32>::zeros(w.nrows(), cur.ncols());
             in_halves(&mut z, |at, block| {
-                affine(block, &w.value, &b.value, &cur, at);
-                if self.activated(l, n) {
-                    block.apply(|v| *v = act.f(*v));
+                dense::affine(block, w, b, &dense::cols(&cur, at, block.ncols()));
+                if let Some(act) = act {
+                    // A column of a column-major matrix is contiguous.
+                    for mut col in block.column_iter_mut() {
+                        dense::activate(act, col.as_mut_slice(), None);
+                    }
                 }
             });
             cur = z;
         }
-        cur
+        dense::top_rows_f64(&cur, self.output_dim())
     }
 
     /// Backward pass: accumulates `∂L/∂W`, `∂L/∂b` given `dy = ∂L/∂y`
     /// (`[out, B]`) and returns `∂L/∂x` (`[in, B]`).
     pub fn backward(&mut self, cache: &MlpCache, dy: &DMatrix<f64>) -> DMatrix<f64> {
         let n = self.weights.len();
-        let mut d = dy.clone();
+        let mut d = dense::to_f32_padded(dy, dense::padded(dy.nrows()), dy.ncols());
+        let mut k = cache.dact.len();
         for l in (0..n).rev() {
             if self.activated(l, n) {
-                d.component_mul_assign(&cache.dact[l]);
+                k -= 1;
+                d.component_mul_assign(&cache.dact[k]);
             }
             let input = &cache.inputs[l];
-            let wt = self.weights[l].value.transpose();
+            let w = &cache.weights[l];
             // Per half: its share of ∂L/∂W (summed below, first half first).
             let gws = halves(d.ncols(), |at, len| {
-                d.columns(at, len) * input.columns(at, len).transpose()
+                let mut gw = DMatrix::<f32>::zeros(w.nrows(), w.ncols());
+                dense::gemm(
+                    &mut gw.columns_mut(0, w.ncols()),
+                    &dense::cols(&d, at, len),
+                    &dense::cols_t(input, at, len),
+                    0.0,
+                );
+                gw
             });
-            let mut dx = DMatrix::zeros(wt.nrows(), d.ncols());
+            let wt = dense::cols_t(w, 0, w.ncols());
+            let mut dx = DMatrix::<f32>::zeros(w.ncols(), d.ncols());
             in_halves(&mut dx, |at, block| {
-                block.gemm(1.0, &wt, &d.columns(at, block.ncols()), 0.0);
+                dense::gemm(block, &wt, &dense::cols(&d, at, block.ncols()), 0.0);
             });
-            self.biases[l].grad += d.column_sum();
-            for gw in gws {
-                self.weights[l].grad += gw;
+            dense::add_row_sums(&mut self.biases[l].grad, &d);
+            for gw in &gws {
+                dense::add_f32(&mut self.weights[l].grad, gw);
             }
             d = dx;
         }
-        d
+        dense::top_rows_f64(&d, self.input_dim)
     }
 
     /// Zeroes all gradients.
@@ -305,16 +344,7 @@ mod tests {
 
     #[test]
     fn gradients_match_finite_differences_for_every_activation() {
-        let acts = [
-            Act::Relu,
-            Act::LeakyRelu { alpha: 0.05 },
-            Act::Tanh,
-            Act::Sigmoid,
-            Act::Silu,
-            Act::Elu { alpha: 1.0 },
-            Act::Identity,
-        ];
-        for act in acts {
+        for act in super::super::act::EVERY {
             let mut rng = ChaCha8Rng::seed_from_u64(3);
             let mut net = Mlp::new(&mut rng, 3, &[5, 4], 2, act, 1.0);
             for b in &mut net.biases {
@@ -328,7 +358,10 @@ mod tests {
             });
             net.zero_grad();
             let dx = net.backward(&cache, &dy);
-            let h = 1e-6;
+            // The passes run in f32: a step well above its rounding, a
+            // tolerance that still fails any wrong term by orders of magnitude.
+            let h = 1e-3;
+            let tol = |fd: f64| 2e-3 * (1.0 + fd.abs());
             // Parameters.
             let analytic: Vec<f64> = net
                 .params()
@@ -344,7 +377,7 @@ mod tests {
                     minus.params_mut().nth(pi).unwrap().value[e] -= h;
                     let fd = (loss(&plus, &x, &t) - loss(&minus, &x, &t)) / (2.0 * h);
                     assert!(
-                        (fd - analytic[k]).abs() < 1e-5 * (1.0 + fd.abs()),
+                        (fd - analytic[k]).abs() < tol(fd),
                         "{act:?} param {pi}[{e}]: {fd} vs {}",
                         analytic[k]
                     );
@@ -357,10 +390,7 @@ mod tests {
                 xp[e] += h;
                 xm[e] -= h;
                 let fd = (loss(&net, &xp, &t) - loss(&net, &xm, &t)) / (2.0 * h);
-                assert!(
-                    (fd - dx[e]).abs() < 1e-5 * (1.0 + fd.abs()),
-                    "{act:?} input {e}"
-                );
+                assert!((fd - dx[e]).abs() < tol(fd), "{act:?} input {e}");
             }
         }
     }
@@ -388,7 +418,7 @@ mod tests {
         let y = net.predict(&x);
         for c in 0..5 {
             let yc = net.predict(&x.columns(c, 1).into_owned());
-            assert!((y.column(c) - yc.column(0)).abs().max() < 1e-14);
+            assert!((y.column(c) - yc.column(0)).abs().max() < 1e-6);
         }
     }
 

@@ -168,7 +168,8 @@ mod tests {
         }
         net.backward(&cache, &y.zip_map(&w, |y, w| 2.0 * w * y));
         let grads: Vec<DMatrix<f64>> = net.params().iter().map(|p| p.grad.clone()).collect();
-        let eps = 1e-6;
+        // The encoder and head run in f32: a step well above their rounding.
+        let eps = 1e-3;
         for (pi, g) in grads.iter().enumerate() {
             for e in 0..g.len() {
                 let (mut plus, mut minus) = (net.clone(), net.clone());
@@ -176,7 +177,7 @@ mod tests {
                 minus.params_mut()[pi].value[e] -= eps;
                 let fd = (loss(&plus) - loss(&minus)) / (2.0 * eps);
                 assert!(
-                    (fd - g[e]).abs() < 1e-6 * (1.0 + fd.abs()),
+                    (fd - g[e]).abs() < 2e-3 * (1.0 + fd.abs()),
                     "param {pi}[{e}]: {fd} vs {}",
                     g[e]
                 );
