@@ -131,10 +131,10 @@ fn main() {
         let n = seeds as f64;
         let se = (a.sd.powi(2) / n + b.sd.powi(2) / n).sqrt();
         // t_{0.975} at n − 1 degrees of freedom: the smaller of Welch's, so wider.
-        let t = Summary::of(&sampled[0])
+        let t = a
             .ci95
-            .zip((a.sd > 0.0).then_some(a.sd))
-            .map_or(1.96, |(h, sd)| h * n.sqrt() / sd);
+            .filter(|_| a.sd > 0.0)
+            .map_or(1.96, |h| h * n.sqrt() / a.sd);
         writeln!(
             md,
             "| {task} | {} | {} | {} | {} | {} | {:+.3} ± {:.3} |",

@@ -209,8 +209,10 @@ pub fn add_f32(acc: &mut DMatrix<f64>, g: &DMatrix<f32>) {
 #[inline(always)]
 pub fn tanh(x: f32) -> f32 {
     let z = x * x;
-    let p = (((TANH_P[3] * z + TANH_P[2]) * z + TANH_P[1]) * z + TANH_P[0]) * z + 1.0;
-    let q = (((TANH_Q[3] * z + TANH_Q[2]) * z + TANH_Q[1]) * z + TANH_Q[0]) * z + 1.0;
+    let p =
+        (((rt::TANH_P[3] * z + rt::TANH_P[2]) * z + rt::TANH_P[1]) * z + rt::TANH_P[0]) * z + 1.0;
+    let q =
+        (((rt::TANH_Q[3] * z + rt::TANH_Q[2]) * z + rt::TANH_Q[1]) * z + rt::TANH_Q[0]) * z + 1.0;
     let rational = x * p / q;
     // |x| ≥ 8: ±1; NaN: NaN (both comparisons fail).
     let beyond = if z >= 64.0 { 1f32.copysign(x) } else { x };
@@ -226,10 +228,6 @@ pub fn tanh(x: f32) -> f32 {
 pub fn sigmoid(x: f32) -> f32 {
     0.5 + 0.5 * tanh(0.5 * x)
 }
-
-/// The runtime's coefficients, `P₁…P₄` and `Q₁…Q₄` of [`rt::tanh`].
-const TANH_P: [f32; 4] = rt::TANH_P;
-const TANH_Q: [f32; 4] = rt::TANH_Q;
 
 #[cfg(test)]
 mod tests {
