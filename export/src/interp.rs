@@ -9,7 +9,7 @@
 
 use gpo_runtime::activation::{activate_slice, Activation};
 use gpo_runtime::dense::{dense_act_tiled, tile};
-use gpo_runtime::gru::{gru_step_slice, GateSlices};
+use gpo_runtime::gru::gru_step_tiled;
 use gpo_runtime::head::{argmax_slice, gaussian_mean_value, tanh_gaussian_mean_value};
 use gpo_runtime::history::push_slice;
 use gpo_runtime::normalize::normalize_slice;
@@ -58,6 +58,7 @@ enum Step {
         inv_std: Vec<f32>,
         clip: f32,
     },
+    /// One GRU cell: `w_ih`, `w_hh` tiled (`3H` outputs, gates r, z, n).
     Gru {
         state: usize,
         w_ih: Vec<f32>,
@@ -81,6 +82,8 @@ pub struct Interpreter {
     states: Vec<Vec<f32>>,
     cur: Vec<f32>,
     next: Vec<f32>,
+    /// A GRU step's gate pre-activations (`6H`).
+    gates: Vec<f32>,
 }
 
 impl Interpreter {
@@ -92,21 +95,11 @@ impl Interpreter {
             .layers
             .iter()
             .map(|layer| match layer {
-                Layer::Dense { weight, bias } => {
-                    let row_major = weight.concat();
-                    let mut w = vec![0.0; row_major.len()];
-                    tile(
-                        &row_major,
-                        weight.first().map_or(0, Vec::len),
-                        bias.len(),
-                        &mut w,
-                    );
-                    Step::Dense {
-                        w,
-                        b: bias.clone(),
-                        f: Activation::Identity,
-                    }
-                }
+                Layer::Dense { weight, bias } => Step::Dense {
+                    w: tiled(weight, bias.len()),
+                    b: bias.clone(),
+                    f: Activation::Identity,
+                },
                 Layer::Normalize {
                     mean,
                     inv_std,
@@ -122,11 +115,12 @@ impl Interpreter {
                     bias_ih,
                     bias_hh,
                 } => {
-                    states.push(vec![0.0; weight_hh.first().map_or(0, Vec::len)]);
+                    let hidden = weight_hh.first().map_or(0, Vec::len);
+                    states.push(vec![0.0; hidden]);
                     Step::Gru {
                         state: states.len() - 1,
-                        w_ih: weight_ih.concat(),
-                        w_hh: weight_hh.concat(),
+                        w_ih: tiled(weight_ih, bias_ih.len()),
+                        w_hh: tiled(weight_hh, bias_hh.len()),
                         b_ih: bias_ih.clone(),
                         b_hh: bias_hh.clone(),
                     }
@@ -168,6 +162,7 @@ impl Interpreter {
             states,
             cur: Vec::with_capacity(widest),
             next: Vec::with_capacity(widest),
+            gates: Vec::with_capacity(6 * widest),
         })
     }
 
@@ -265,16 +260,21 @@ impl Interpreter {
                     b_hh,
                 } => {
                     let h = &mut self.states[*state];
-                    let (hd, id) = (h.len(), self.cur.len());
-                    let gate = |g: usize| GateSlices {
-                        w_i: &w_ih[g * hd * id..(g + 1) * hd * id],
-                        b_i: &b_ih[g * hd..(g + 1) * hd],
-                        w_h: &w_hh[g * hd * hd..(g + 1) * hd * hd],
-                        b_h: &b_hh[g * hd..(g + 1) * hd],
-                    };
+                    let hd = h.len();
                     self.next.clear();
                     self.next.resize(hd, 0.0);
-                    gru_step_slice(gate(0), gate(1), gate(2), &self.cur, h, &mut self.next);
+                    self.gates.clear();
+                    self.gates.resize(6 * hd, 0.0);
+                    gru_step_tiled(
+                        w_ih,
+                        b_ih,
+                        w_hh,
+                        b_hh,
+                        &self.cur,
+                        h,
+                        &mut self.gates,
+                        &mut self.next,
+                    );
                     h.copy_from_slice(&self.next);
                     std::mem::swap(&mut self.cur, &mut self.next);
                 }
@@ -282,6 +282,19 @@ impl Interpreter {
         }
         Ok(())
     }
+}
+
+/// Row-major `[outputs][inputs]` weights in the runtime's tiled layout.
+fn tiled(rows: &[Vec<f32>], outputs: usize) -> Vec<f32> {
+    let row_major = rows.concat();
+    let mut w = vec![0.0; row_major.len()];
+    tile(
+        &row_major,
+        rows.first().map_or(0, Vec::len),
+        outputs,
+        &mut w,
+    );
+    w
 }
 
 /// The deployed action for head input `y` (the runtime's head functions).

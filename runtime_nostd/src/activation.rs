@@ -70,6 +70,42 @@ pub fn tanh(x: f32) -> f32 {
     }
 }
 
+/// [`tanh`], bit for bit, written with selects instead of branches so that
+/// a loop over it vectorises (the rational is computed for every `x` and
+/// discarded where `|x| ≥ 8`). Hosts with SIMD run this form; a Cortex-M,
+/// which has none, keeps the branches, which skip the division.
+#[inline(always)]
+pub fn tanh_select(x: f32) -> f32 {
+    let z = x * x;
+    let p = (((TANH_P4 * z + TANH_P3) * z + TANH_P2) * z + TANH_P1) * z + 1.0;
+    let q = (((TANH_Q4 * z + TANH_Q3) * z + TANH_Q2) * z + TANH_Q1) * z + 1.0;
+    let rational = x * p / q;
+    // |x| ≥ 8: ±1; NaN: NaN (both comparisons fail).
+    let beyond = if z >= 64.0 { 1f32.copysign(x) } else { x };
+    if z < 64.0 {
+        rational
+    } else {
+        beyond
+    }
+}
+
+/// [`sigmoid`] through [`tanh_select`], bit for bit.
+#[inline(always)]
+pub fn sigmoid_select(x: f32) -> f32 {
+    0.5 + 0.5 * tanh_select(0.5 * x)
+}
+
+/// [`silu`] through [`sigmoid_select`], bit for bit.
+#[inline(always)]
+pub fn silu_select(x: f32) -> f32 {
+    let s = x * sigmoid_select(x);
+    if x == f32::NEG_INFINITY {
+        -0.0
+    } else {
+        s
+    }
+}
+
 /// Largest `|tanh(x) − tanh_exact(x)|` over every f32 `x` (measured, see [`tanh`]).
 pub const TANH_MAX_ERROR: f64 = 4.0e-7;
 
@@ -141,6 +177,22 @@ pub fn expm1_neg(x: f32) -> f32 {
 pub const EXPM1_MAX_ERROR: f64 = 2.2e-7;
 
 impl Activation {
+    /// [`Activation::apply`] in the form that suits a loop on this target:
+    /// the same bits, through the select forms ([`tanh_select`]) where the
+    /// target has SIMD, through the branches on 32-bit ARM (Cortex-M).
+    #[inline(always)]
+    pub fn apply_vector(self, x: f32) -> f32 {
+        #[cfg(not(target_arch = "arm"))]
+        match self {
+            Activation::Tanh => tanh_select(x),
+            Activation::Sigmoid => sigmoid_select(x),
+            Activation::Silu => silu_select(x),
+            other => other.apply(x),
+        }
+        #[cfg(target_arch = "arm")]
+        self.apply(x)
+    }
+
     /// Applies the activation to one value.
     #[inline(always)]
     pub fn apply(self, x: f32) -> f32 {
@@ -166,13 +218,48 @@ pub fn activate<const N: usize>(x: &mut [f32; N], f: Activation) {
 #[inline]
 pub fn activate_slice(x: &mut [f32], f: Activation) {
     for v in x.iter_mut() {
-        *v = f.apply(*v);
+        *v = f.apply_vector(*v);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn select_tanh_is_the_runtimes_bit_for_bit() {
+        let mut xs: std::vec::Vec<f32> = std::vec![
+            0.0,
+            -0.0,
+            8.0,
+            -8.0,
+            7.999_999,
+            -7.999_999,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            f32::MIN_POSITIVE,
+            1e-30,
+            f32::MAX,
+            f32::MIN,
+        ];
+        // A sweep through every binade, both signs.
+        let mut bits = 0x0000_0001u32;
+        while bits < 0x7f80_0000 {
+            xs.push(f32::from_bits(bits));
+            xs.push(-f32::from_bits(bits));
+            bits += 0x0000_7f31;
+        }
+        for x in xs {
+            assert_eq!(tanh_select(x).to_bits(), tanh(x).to_bits(), "tanh({x:e})");
+            assert_eq!(
+                sigmoid_select(x).to_bits(),
+                sigmoid(x).to_bits(),
+                "sigmoid({x:e})"
+            );
+            assert_eq!(silu_select(x).to_bits(), silu(x).to_bits(), "silu({x:e})");
+        }
+    }
 
     const ALL: [Activation; 7] = [
         Activation::Relu,

@@ -136,7 +136,7 @@ fn block<'w, const L: usize>(
 fn activate_block(y: &mut [f32], f: Activation) {
     if f != Activation::Identity {
         for o in y.iter_mut() {
-            *o = f.apply(*o);
+            *o = f.apply_vector(*o);
         }
     }
 }
@@ -213,6 +213,22 @@ pub fn dense<const I: usize, const O: usize, const N: usize>(
 /// (no panic); callers validate shapes first.
 #[inline]
 pub fn dense_act_tiled(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32], f: Activation) {
+    // One copy of the kernel per parameterless activation, so that each is a
+    // constant in its copy, as it is in generated code: a run-time `f` in the
+    // block loop costs the interpreter about a third of its time.
+    match f {
+        Activation::Identity => tiled_const(w, b, x, y, Activation::Identity),
+        Activation::Relu => tiled_const(w, b, x, y, Activation::Relu),
+        Activation::Tanh => tiled_const(w, b, x, y, Activation::Tanh),
+        Activation::Sigmoid => tiled_const(w, b, x, y, Activation::Sigmoid),
+        Activation::Silu => tiled_const(w, b, x, y, Activation::Silu),
+        other => tiled_const(w, b, x, y, other),
+    }
+}
+
+/// [`dense_act_tiled`]'s body, inlined into each arm of its dispatch.
+#[inline(always)]
+fn tiled_const(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32], f: Activation) {
     if w.len() != x.len() * b.len() || y.len() != b.len() {
         return;
     }

@@ -10,8 +10,8 @@
 //! halves of a gate are added after both are complete. Since `σ ∈ [0, 1]` and
 //! `tanh ∈ [−1, 1]`, a state that starts in `[−1, 1]^H` stays there.
 
-use crate::activation::{sigmoid, tanh};
-use crate::dense::{dense, dense_row, Dense};
+use crate::activation::Activation;
+use crate::dense::{dense, dense_act_tiled, dense_row, Dense};
 
 /// A GRU layer with `I` inputs and `H` hidden units, as two dense layers of
 /// `G = 3H` outputs (gates r, z, n stacked in that order): `wi` maps the
@@ -42,9 +42,10 @@ pub struct GateRow<'a> {
 /// definition of the gate arithmetic.
 #[inline(always)]
 pub fn gru_combine(i_r: f32, h_r: f32, i_z: f32, h_z: f32, i_n: f32, h_n: f32, h_j: f32) -> f32 {
-    let r_j = sigmoid(i_r + h_r);
-    let z_j = sigmoid(i_z + h_z);
-    let n_j = tanh(i_n + r_j * h_n);
+    // `apply_vector`: the branch-free forms where a loop over units vectorises.
+    let r_j = Activation::Sigmoid.apply_vector(i_r + h_r);
+    let z_j = Activation::Sigmoid.apply_vector(i_z + h_z);
+    let n_j = Activation::Tanh.apply_vector(i_n + r_j * h_n);
     (1.0 - z_j) * n_j + z_j * h_j
 }
 
@@ -166,6 +167,57 @@ pub fn gru_step_slice(
     }
 }
 
+/// Run-time-shaped form of [`gru_step`] on **tiled** weights (the
+/// interpreter's): `wi` is `[W_ir; W_iz; W_in]` (`3H` outputs of `x.len()`
+/// inputs) as [`crate::dense::tile`] writes it, `wh` likewise for `h`; `bi`,
+/// `bh` are `3H` biases; `gates` is scratch of `6H`. Writes the new state
+/// into `next`. The blocked kernels and the same elementwise pass as
+/// [`gru_step`], so the same bits. Does nothing unless every length fits.
+#[allow(clippy::too_many_arguments)]
+pub fn gru_step_tiled(
+    wi: &[f32],
+    bi: &[f32],
+    wh: &[f32],
+    bh: &[f32],
+    x: &[f32],
+    h: &[f32],
+    gates: &mut [f32],
+    next: &mut [f32],
+) {
+    let hd = h.len();
+    let g = 3 * hd;
+    if hd == 0
+        || next.len() != hd
+        || gates.len() != 2 * g
+        || bi.len() != g
+        || bh.len() != g
+        || wi.len() != g * x.len()
+        || wh.len() != g * hd
+    {
+        return;
+    }
+    let (gi, gh) = gates.split_at_mut(g);
+    dense_act_tiled(wi, bi, x, gi, Activation::Identity);
+    dense_act_tiled(wh, bh, h, gh, Activation::Identity);
+    let (ir, rest) = gi.split_at(hd);
+    let (iz, inn) = rest.split_at(hd);
+    let (hr, rest) = gh.split_at(hd);
+    let (hz, hn) = rest.split_at(hd);
+    for (j, out) in next.iter_mut().enumerate() {
+        if let (Some(a), Some(b), Some(c), Some(d), Some(e), Some(f), Some(hj)) = (
+            ir.get(j),
+            hr.get(j),
+            iz.get(j),
+            hz.get(j),
+            inn.get(j),
+            hn.get(j),
+            h.get(j),
+        ) {
+            *out = gru_combine(*a, *b, *c, *d, *e, *f, *hj);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -256,6 +308,10 @@ mod tests {
         let mut next_h = [0.0; H];
         gru_step_slice(gate(0), gate(1), gate(2), &x, &h0, &mut next_h);
         assert_eq!(h.map(f32::to_bits), next_h.map(f32::to_bits));
+        let mut tiled_h = [0.0; H];
+        let mut gates = [0.0; 6 * H];
+        gru_step_tiled(&twi, &bi, &twh, &bh, &x, &h0, &mut gates, &mut tiled_h);
+        assert_eq!(h.map(f32::to_bits), tiled_h.map(f32::to_bits));
     }
 
     #[test]

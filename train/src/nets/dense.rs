@@ -145,15 +145,15 @@ pub fn activate(act: Act, z: &mut [f32], d: Option<&mut [f32]>) {
             each(z, d, |x| if x < 0.0 { (a * x, a) } else { (x, 1.0) })
         }
         Act::Tanh => each(z, d, |x| {
-            let t = tanh(x);
+            let t = rt::tanh_select(x);
             (t, 1.0 - t * t)
         }),
         Act::Sigmoid => each(z, d, |x| {
-            let s = sigmoid(x);
+            let s = rt::sigmoid_select(x);
             (s, s * (1.0 - s))
         }),
         Act::Silu => each(z, d, |x| {
-            let s = sigmoid(x);
+            let s = rt::sigmoid_select(x);
             let y = x * s;
             (y, s + y * (1.0 - s))
         }),
@@ -204,31 +204,6 @@ pub fn add_f32(acc: &mut DMatrix<f64>, g: &DMatrix<f32>) {
     }
 }
 
-/// The runtime's [`rt::tanh`], bit for bit, written with selects instead of
-/// branches so that a loop over it vectorises.
-#[inline(always)]
-pub fn tanh(x: f32) -> f32 {
-    let z = x * x;
-    let p =
-        (((rt::TANH_P[3] * z + rt::TANH_P[2]) * z + rt::TANH_P[1]) * z + rt::TANH_P[0]) * z + 1.0;
-    let q =
-        (((rt::TANH_Q[3] * z + rt::TANH_Q[2]) * z + rt::TANH_Q[1]) * z + rt::TANH_Q[0]) * z + 1.0;
-    let rational = x * p / q;
-    // |x| ≥ 8: ±1; NaN: NaN (both comparisons fail).
-    let beyond = if z >= 64.0 { 1f32.copysign(x) } else { x };
-    if z < 64.0 {
-        rational
-    } else {
-        beyond
-    }
-}
-
-/// [`rt::sigmoid`] through [`tanh`], bit for bit.
-#[inline(always)]
-pub fn sigmoid(x: f32) -> f32 {
-    0.5 + 0.5 * tanh(0.5 * x)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -260,40 +235,6 @@ mod tests {
             for c in 0..11 {
                 assert_eq!(t[(r, c)], b[(c, r + 2)]);
             }
-        }
-    }
-
-    #[test]
-    fn select_tanh_is_the_runtimes_bit_for_bit() {
-        let mut xs: Vec<f32> = vec![
-            0.0,
-            -0.0,
-            8.0,
-            -8.0,
-            7.999_999,
-            -7.999_999,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::NAN,
-            f32::MIN_POSITIVE,
-            1e-30,
-            f32::MAX,
-            f32::MIN,
-        ];
-        // A sweep through every binade, both signs.
-        let mut bits = 0x0000_0001u32;
-        while bits < 0x7f80_0000 {
-            xs.push(f32::from_bits(bits));
-            xs.push(-f32::from_bits(bits));
-            bits += 0x0000_7f31;
-        }
-        for x in xs {
-            assert_eq!(tanh(x).to_bits(), rt::tanh(x).to_bits(), "tanh({x:e})");
-            assert_eq!(
-                sigmoid(x).to_bits(),
-                rt::sigmoid(x).to_bits(),
-                "sigmoid({x:e})"
-            );
         }
     }
 

@@ -193,9 +193,9 @@ impl Gru {
                 let cg = &mut c.gh_n.as_mut_slice()[range.clone()];
                 let ch = &mut c.h_prev.as_mut_slice()[range];
                 for i in 0..hd {
-                    let r = dense::sigmoid(gi_r[i] + gh_r[i]);
-                    let z = dense::sigmoid(gi_z[i] + gh_z[i]);
-                    let n = dense::tanh(gi_n[i] + r * gh_n[i]);
+                    let r = gpo_runtime::activation::sigmoid_select(gi_r[i] + gh_r[i]);
+                    let z = gpo_runtime::activation::sigmoid_select(gi_z[i] + gh_z[i]);
+                    let n = gpo_runtime::activation::tanh_select(gi_n[i] + r * gh_n[i]);
                     (cr[i], cz[i], cn[i], cg[i], ch[i]) = (r, z, n, gh_n[i], hp[i]);
                     out[i] = (1.0 - z) * n + z * hp[i];
                 }
