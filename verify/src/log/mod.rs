@@ -7,6 +7,7 @@
 pub mod container;
 pub mod error;
 pub mod indexed;
+mod json_fast;
 pub mod layout;
 pub mod meta;
 pub mod reader;

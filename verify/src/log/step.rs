@@ -160,8 +160,12 @@ pub fn encode_json(step: &Step) -> Vec<u8> {
 
 /// Parses a JSON body.
 pub fn decode_json(data: &[u8]) -> Result<Step, DecodeError> {
-    // The plain parser first: tracking the path costs about as much as the
-    // parse itself, and is needed only to name the field of a bad body.
+    // The one-pass parser for the form writers produce, then serde_json's
+    // plain parser: tracking the path costs about as much as the parse
+    // itself, and is needed only to name the field of a bad body.
+    if let Some(step) = super::json_fast::parse(data) {
+        return Ok(step);
+    }
     if let Ok(step) = serde_json::from_slice::<Step>(data) {
         return Ok(step);
     }
