@@ -4,22 +4,6 @@
 use gpo_verify::log::step::{decode_binary, decode_json, encode_binary, encode_json, Step};
 use libfuzzer_sys::fuzz_target;
 
-/// Every value's bits (`Debug` would print `-0.0` and `0.0` apart but NaNs alike).
-fn bits(s: &Step) -> String {
-    let f = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-    format!(
-        "{} {} {:?} {:?} {:?} {:?} {:?} {:?}",
-        s.episode,
-        s.step,
-        f(&s.obs),
-        f(&s.action),
-        s.applied.as_deref().map(f),
-        s.state.as_deref().map(f),
-        s.reward.map(f64::to_bits),
-        s.done
-    )
-}
-
 fuzz_target!(|data: &[u8]| {
     if let Ok(s) = decode_binary(data) {
         let again =
@@ -29,7 +13,11 @@ fuzz_target!(|data: &[u8]| {
     let ours = decode_json(data);
     let serde = serde_json::from_slice::<Step>(data);
     match (&ours, &serde) {
-        (Ok(a), Ok(b)) => assert_eq!(bits(a), bits(b), "the fast path's value differs"),
+        (Ok(a), Ok(b)) => assert_eq!(
+            a.bit_pattern(),
+            b.bit_pattern(),
+            "the fast path's value differs"
+        ),
         (Err(_), Err(_)) => {}
         _ => panic!("decode_json and serde_json disagree on acceptance"),
     }

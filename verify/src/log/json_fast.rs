@@ -271,21 +271,6 @@ mod tests {
         serde_json::from_slice::<Step>(data).ok()
     }
 
-    fn bits(s: &Step) -> String {
-        let f = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        format!(
-            "{} {} {:?} {:?} {:?} {:?} {:?} {:?}",
-            s.episode,
-            s.step,
-            f(&s.obs),
-            f(&s.action),
-            s.applied.as_deref().map(f),
-            s.state.as_deref().map(f),
-            s.reward.map(f64::to_bits),
-            s.done
-        )
-    }
-
     /// Where the fast path accepts, serde_json accepts with the same bits.
     fn agrees(data: &[u8]) -> Result<(), TestCaseError> {
         if let Some(fast) = parse(data) {
@@ -295,7 +280,7 @@ mod tests {
                 "fast accepted what serde_json refuses: {}",
                 String::from_utf8_lossy(data)
             );
-            prop_assert_eq!(bits(&fast), bits(&slow.unwrap()));
+            prop_assert_eq!(fast.bit_pattern(), slow.unwrap().bit_pattern());
         }
         Ok(())
     }
@@ -304,12 +289,12 @@ mod tests {
     fn writer_bodies_take_the_fast_path() {
         let body = br#"{"episode":0,"step":1,"obs":[0.58136237,0.22922847],"action":[-0.005690098],"state":[-0.014537128,-0.040999275,-0.009994273,-0.005986613],"reward":1.0,"done":false}"#;
         let fast = parse(body).expect("fast form");
-        assert_eq!(bits(&fast), bits(&serde(body).unwrap()));
+        assert_eq!(fast.bit_pattern(), serde(body).unwrap().bit_pattern());
         let spaced =
             b" {\n \"obs\" : [ 1 , -0 , 2.5e-3 ] ,\t\"action\":[],\"step\":7,\"episode\":3 }\r\n";
         let fast = parse(spaced).expect("fast form");
         assert_eq!(fast.obs[1].to_bits(), (-0.0f32).to_bits());
-        assert_eq!(bits(&fast), bits(&serde(spaced).unwrap()));
+        assert_eq!(fast.bit_pattern(), serde(spaced).unwrap().bit_pattern());
     }
 
     #[test]

@@ -71,6 +71,26 @@ pub struct Step {
     pub done: Option<bool>,
 }
 
+impl Step {
+    /// Every field's value as bits (floats by `to_bits`), for comparing two
+    /// decodings exactly: `Debug` prints `-0.0` and `0.0` apart but every
+    /// NaN alike. `log_time` is left out (it is not in the body).
+    pub fn bit_pattern(&self) -> String {
+        let f = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        format!(
+            "{} {} {:?} {:?} {:?} {:?} {:?} {:?}",
+            self.episode,
+            self.step,
+            f(&self.obs),
+            f(&self.action),
+            self.applied.as_deref().map(f),
+            self.state.as_deref().map(f),
+            self.reward.map(f64::to_bits),
+            self.done
+        )
+    }
+}
+
 /// A value that must be finite for JSON, and where it is.
 pub(crate) fn first_non_finite(step: &Step) -> Option<(String, f64)> {
     let arrays: [(&str, Option<&Vec<f32>>); 4] = [
