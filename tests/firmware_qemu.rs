@@ -1,12 +1,12 @@
-//! The golden controllers (two from seeded random-weight checkpoints with 0 env steps, `tests/support`'s fixture generator; two imported from PyTorch-made ONNX files) on a Cortex-M4F (QEMU `mps2-an386`) compute the host's bits, and their ELF has no panic machinery.
+//! The golden controllers (two from seeded random-weight checkpoints with 0 env steps, `tests/support`'s fixture generator; two imported from PyTorch-made ONNX files) on a Cortex-M4F (QEMU `mps2-an386`), and in soft float on a Cortex-M3 (`mps2-an385`) and a Cortex-M0 (`microbit`), compute the host's bits, and their ELF has no panic machinery.
 //!
-//! Builds `fixtures/firmware` for `thumbv7em-none-eabihf`, runs it under QEMU
+//! Builds `fixtures/firmware` for each core's target, runs it under QEMU
 //! with `-icount shift=0` (one instruction per virtual nanosecond), compares
 //! every printed action with the host's generated code and interpreter, and
 //! derives instructions per inference from SysTick, calibrated in the same
 //! run against a loop of known length. The figures are printed and written
-//! to `target/firmware/figures-<build>.txt`, for the portable build and
-//! for the runtime's `arm-asm` feature.
+//! to `target/firmware/figures-<build>.txt`: for the M4F's portable build,
+//! for the runtime's `arm-asm` feature, and for `m3` and `m0`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod support;
@@ -18,19 +18,25 @@ use gpo_export::interp::{Action, Interpreter};
 use gpo_export::model::Model;
 use gpo_export::report::ExportReport;
 use gpo_runtime::Policy;
-use gpo_verify::firmware::{self, ElfReport, Output};
+use gpo_verify::firmware::{self, Core, ElfReport, Output};
 
 fn target_dir() -> PathBuf {
     support::root().join("target/firmware")
 }
 
-fn build_firmware(features: &[&str]) -> PathBuf {
+fn build_firmware(core: Core, features: &[&str]) -> PathBuf {
     let mut extra = vec!["--locked"];
     extra.extend(features.iter().flat_map(|f| ["--features", f]));
-    // Separate directories per feature set: the tests run in parallel.
-    firmware::build(
+    // Separate directories per core and feature set: the tests run in parallel.
+    let dir = if core == Core::M4F {
+        features.join("+")
+    } else {
+        core.name().to_lowercase()
+    };
+    firmware::build_for(
+        core,
         &support::fixture("firmware"),
-        &target_dir().join(features.join("+")),
+        &target_dir().join(dir),
         "gpo-firmware",
         &extra,
     )
@@ -39,7 +45,7 @@ fn build_firmware(features: &[&str]) -> PathBuf {
 
 #[test]
 fn panic_scan_detects_a_bounds_check() {
-    let elf = build_firmware(&["panic-probe"]);
+    let elf = build_firmware(Core::M4F, &["panic-probe"]);
     let found = ElfReport::read(&elf).unwrap().panic_symbols;
     assert!(
         found.iter().any(|n| n.contains("panic_bounds_check")),
@@ -49,14 +55,44 @@ fn panic_scan_detects_a_bounds_check() {
 
 #[test]
 fn firmware_matches_host_bits_and_has_no_panics() {
-    check_firmware(&[]);
+    check_firmware(Core::M4F, &[]);
+}
+
+/// Without an FPU the same crate builds in soft float (the compiler's
+/// IEEE-754 routines), so the bits are the host's; the cost per MAC is what
+/// an FPU-less part pays for an f32 controller (`docs/firmware.md`): about
+/// 170 instructions on the M3, about 290 on the M0 (Thumb-1 only).
+#[test]
+fn soft_float_cortex_m3_matches_host_bits_and_has_no_panics() {
+    check_soft_float(Core::M3, 400.0);
+}
+
+/// The Cortex-M0 (Thumb-1 only, 16 KiB RAM on the microbit): the same bits.
+#[test]
+fn soft_float_cortex_m0_matches_host_bits_and_has_no_panics() {
+    check_soft_float(Core::M0, 600.0);
+}
+
+/// [`check_firmware`] on an FPU-less `core`, with its instructions per MAC
+/// between 20 (an FPU could not do better than a few) and `max`.
+fn check_soft_float(core: Core, max: f64) {
+    if !support::firmware_available_for(core) {
+        return;
+    }
+    for (name, v) in check_firmware(core, &[]) {
+        assert!(
+            (20.0..max).contains(&v),
+            "{name}: {v:.1} instructions per MAC on the {}",
+            core.name()
+        );
+    }
 }
 
 /// The runtime's `arm-asm` dense block (`vldmia` weight loads) computes the
 /// same bits, and brings the MLP fixtures to at most 3 instructions per MAC.
 #[test]
 fn arm_asm_firmware_matches_host_bits_and_has_no_panics() {
-    let per_mac = check_firmware(&["arm-asm"]);
+    let per_mac = check_firmware(Core::M4F, &["arm-asm"]);
     for name in ["mlp", "onnx-mlp"] {
         let v = per_mac.iter().find(|(n, _)| n == name).unwrap().1;
         assert!(
@@ -66,12 +102,14 @@ fn arm_asm_firmware_matches_host_bits_and_has_no_panics() {
     }
 }
 
-/// Builds the firmware with `features`, checks every printed action against
-/// the host, the ELF for panic machinery and the stack against the export
-/// report, and returns instructions per MAC by fixture.
-fn check_firmware(features: &[&str]) -> Vec<(String, f64)> {
-    let elf = build_firmware(features);
-    let output = firmware::run(&elf, Duration::from_secs(300)).unwrap_or_else(|e| panic!("{e}"));
+/// Builds the firmware for `core` with `features`, checks every printed
+/// action against the host, the ELF for panic machinery and (on the M4F,
+/// which the export report estimates) the instructions and stack against the
+/// export report, and returns instructions per MAC by fixture.
+fn check_firmware(core: Core, features: &[&str]) -> Vec<(String, f64)> {
+    let elf = build_firmware(core, features);
+    let output =
+        firmware::run_on(core, &elf, Duration::from_secs(300)).unwrap_or_else(|e| panic!("{e}"));
     let parsed = Output::parse(&output);
 
     // 1. Bits: every firmware action equals the host's generated code and interpreter.
@@ -166,13 +204,15 @@ fn check_firmware(features: &[&str]) -> Vec<(String, f64)> {
     // 2. Instructions per inference, from SysTick calibrated in the same run.
     let per_tick = parsed.instructions_per_tick().expect("calibration line");
     assert!(
-        (per_tick - 40.0).abs() < 1.0,
-        "expected 40 instructions per 25 MHz tick with -icount shift=0, got {per_tick}"
+        (per_tick - core.instructions_per_tick()).abs() < 1.0,
+        "expected {} instructions per SysTick tick on the {} with -icount shift=0, got {per_tick}",
+        core.instructions_per_tick(),
+        core.name()
     );
-    let build = if features.is_empty() {
-        "portable".to_owned()
-    } else {
-        features.join("+")
+    let build = match (core, features.is_empty()) {
+        (Core::M4F, true) => "portable".to_owned(),
+        (Core::M4F, false) => features.join("+"),
+        (other, _) => other.name().to_lowercase(),
     };
     let mut figures =
         format!("[{build}] instructions per SysTick tick (calibrated): {per_tick:.2}\n");
@@ -191,6 +231,10 @@ fn check_firmware(features: &[&str]) -> Vec<(String, f64)> {
         );
         per_mac_all.push((name.to_owned(), per_mac));
         assert!(stack >= 64, "{name}: the painted stack shows {stack} B");
+        if core != Core::M4F {
+            // The export report estimates the M4F; soft float is measured only.
+            continue;
+        }
         // The export report's M4F estimates, calibrated against these counts.
         let report =
             ExportReport::new(&Model::load(&support::golden_dir(name).join("model.json")).unwrap())

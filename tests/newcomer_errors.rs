@@ -79,7 +79,10 @@ fn a_spec_box_of_the_wrong_length_says_what_the_model_observes() {
 #[test]
 fn missing_firmware_tools_say_how_to_install_them() {
     use gpo_verify::firmware::FirmwareError;
-    let target = FirmwareError::MissingTarget.to_string();
+    let target = FirmwareError::MissingTarget {
+        target: gpo_verify::firmware::TARGET,
+    }
+    .to_string();
     assert!(
         target.contains("rustup target add thumbv7em-none-eabihf"),
         "{target}"

@@ -311,8 +311,13 @@ pub fn python(script: &Path, args: &[&Path], packages: &str) -> Option<Vec<u8>> 
 /// they are not, tests skip their firmware assertions saying so — unless
 /// `GPO_REQUIRE_FIRMWARE` is set, as CI sets it, which makes that a failure.
 pub fn firmware_available() -> bool {
-    let missing = if !gpo_verify::firmware::target_installed() {
-        "rustup target add thumbv7em-none-eabihf".to_owned()
+    firmware_available_for(gpo_verify::firmware::Core::M4F)
+}
+
+/// [`firmware_available`] for `core`'s target.
+pub fn firmware_available_for(core: gpo_verify::firmware::Core) -> bool {
+    let missing = if !gpo_verify::firmware::target_installed_for(core) {
+        format!("rustup target add {}", core.target())
     } else {
         match gpo_verify::firmware::qemu() {
             Ok(_) => return true,

@@ -1,10 +1,13 @@
-//! Firmware on the Cortex-M4F under QEMU, from the host: build it, run it, read what it printed, and inspect its ELF.
+//! Firmware on Cortex-M cores under QEMU, from the host: build it, run it, read what it printed, and inspect its ELF.
 //!
 //! The firmware speaks `gpo-board`'s line protocol (`fixtures/firmware/board`):
 //! `calib`, samples `<name> <obs bits> -> <action>`, `<name> reset`, `time`,
-//! `done`. QEMU runs `mps2-an386` with `-icount shift=0`, one instruction per
-//! virtual nanosecond, so SysTick counts (calibrated in the same run against
-//! a loop of known length) give instructions per inference.
+//! `done`. QEMU runs with `-icount shift=0`, one instruction per virtual
+//! nanosecond, so SysTick counts (calibrated in the same run against a loop
+//! of known length) give instructions per inference. The default core is the
+//! Cortex-M4F (`mps2-an386`); [`Core`] names the FPU-less ones, where f32
+//! arithmetic is the compiler's soft-float routines (IEEE-754 exact, so the
+//! same bits).
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -13,10 +16,10 @@ use std::time::{Duration, Instant};
 
 use object::{Object, ObjectSection, ObjectSymbol};
 
-/// The firmware's target triple.
+/// The default firmware target triple (the Cortex-M4F's).
 pub const TARGET: &str = "thumbv7em-none-eabihf";
 
-/// The QEMU command line before `-kernel ELF`.
+/// The QEMU command line before `-kernel ELF` (the Cortex-M4F's).
 pub const QEMU_ARGS: [&str; 9] = [
     "-cpu",
     "cortex-m4",
@@ -29,12 +32,78 @@ pub const QEMU_ARGS: [&str; 9] = [
     "shift=0",
 ];
 
+/// A core the firmware is built for and the QEMU board that runs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Core {
+    /// Cortex-M4F with its single-precision FPU: `thumbv7em-none-eabihf` on `mps2-an386`.
+    M4F,
+    /// Cortex-M3, no FPU (soft float): `thumbv7m-none-eabi` on `mps2-an385`
+    /// (the same memory map as the an386).
+    M3,
+    /// Cortex-M0, no FPU, Thumb-1 only (soft float): `thumbv6m-none-eabi` on
+    /// `microbit` (256 KiB flash, 16 KiB RAM; the firmware crate's
+    /// `microbit` feature selects that memory map).
+    M0,
+}
+
+impl Core {
+    /// Every core, M4F first.
+    pub const ALL: [Core; 3] = [Core::M4F, Core::M3, Core::M0];
+
+    /// The Rust target triple.
+    pub fn target(self) -> &'static str {
+        match self {
+            Core::M4F => TARGET,
+            Core::M3 => "thumbv7m-none-eabi",
+            Core::M0 => "thumbv6m-none-eabi",
+        }
+    }
+
+    /// QEMU's `-cpu` and `-machine`.
+    pub fn qemu_board(self) -> (&'static str, &'static str) {
+        match self {
+            Core::M4F => ("cortex-m4", "mps2-an386"),
+            Core::M3 => ("cortex-m3", "mps2-an385"),
+            Core::M0 => ("cortex-m0", "microbit"),
+        }
+    }
+
+    /// Firmware crate features the board needs.
+    pub fn features(self) -> &'static [&'static str] {
+        match self {
+            Core::M0 => &["microbit"],
+            _ => &[],
+        }
+    }
+
+    /// The core's SysTick clock under `-icount shift=0`, as instructions per
+    /// tick (QEMU clocks the mps2 boards at 25 MHz, the microbit at 16 MHz).
+    pub fn instructions_per_tick(self) -> f64 {
+        match self {
+            Core::M0 => 62.5,
+            _ => 40.0,
+        }
+    }
+
+    /// A short name for reports (`M4F`, `M3`, `M0`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Core::M4F => "M4F",
+            Core::M3 => "M3",
+            Core::M0 => "M0",
+        }
+    }
+}
+
 /// What went wrong, with what to do about it.
 #[derive(Debug, thiserror::Error)]
 pub enum FirmwareError {
     /// The Rust target is not installed.
-    #[error("the {TARGET} target is not installed; install it with `rustup target add {TARGET}`")]
-    MissingTarget,
+    #[error("the {target} target is not installed; install it with `rustup target add {target}`")]
+    MissingTarget {
+        /// The target triple.
+        target: &'static str,
+    },
     /// `qemu-system-arm` cannot be run.
     #[error("qemu-system-arm could not be run ({reason}); install it with `sudo apt-get install -y qemu-system-arm` (Debian/Ubuntu; QEMU ≥ 7.2 has mps2-an386) or `brew install qemu` (macOS), or set GPO_QEMU to its path")]
     MissingQemu {
@@ -76,13 +145,18 @@ pub fn qemu_program() -> std::ffi::OsString {
 
 /// Whether the standard library for [`TARGET`] is in the active toolchain's sysroot.
 pub fn target_installed() -> bool {
+    target_installed_for(Core::M4F)
+}
+
+/// Whether the standard library for `core`'s target is in the active toolchain's sysroot.
+pub fn target_installed_for(core: Core) -> bool {
     let Ok(out) = Command::new("rustc").args(["--print", "sysroot"]).output() else {
         return false;
     };
     let sysroot = String::from_utf8_lossy(&out.stdout).trim().to_owned();
     Path::new(&sysroot)
         .join("lib/rustlib")
-        .join(TARGET)
+        .join(core.target())
         .join("lib")
         .is_dir()
 }
@@ -113,23 +187,45 @@ pub fn build(
     bin: &str,
     extra: &[&str],
 ) -> Result<PathBuf, FirmwareError> {
-    if !target_installed() {
-        return Err(FirmwareError::MissingTarget);
+    build_for(Core::M4F, dir, target_dir, bin, extra)
+}
+
+/// [`build`] for `core`: `--target` and the board's features are added, and
+/// the linker script is passed for targets the crate's config does not name.
+pub fn build_for(
+    core: Core,
+    dir: &Path,
+    target_dir: &Path,
+    bin: &str,
+    extra: &[&str],
+) -> Result<PathBuf, FirmwareError> {
+    if !target_installed_for(core) {
+        return Err(FirmwareError::MissingTarget {
+            target: core.target(),
+        });
     }
-    let out = Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()))
-        .args(["build", "--release"])
+    let mut cmd = Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()));
+    cmd.args(["build", "--release", "--target", core.target()])
         .args(extra)
+        .args(core.features().iter().flat_map(|f| ["--features", f]))
         .current_dir(dir)
         .env("CARGO_TARGET_DIR", target_dir)
         // Host flags (coverage, sanitizers) must not leak into the firmware.
         .env_remove("RUSTFLAGS")
         .env_remove("CARGO_ENCODED_RUSTFLAGS")
-        .env_remove("CARGO_BUILD_TARGET")
-        .output()
-        .map_err(|e| FirmwareError::Build {
-            dir: dir.to_owned(),
-            stderr: format!("cannot run cargo: {e}"),
-        })?;
+        .env_remove("CARGO_BUILD_TARGET");
+    if core != Core::M4F {
+        // The crate's `.cargo/config.toml` gives `-Tlink.x` for its default target only.
+        let var = format!(
+            "CARGO_TARGET_{}_RUSTFLAGS",
+            core.target().to_uppercase().replace('-', "_")
+        );
+        cmd.env(var, "-C link-arg=-Tlink.x");
+    }
+    let out = cmd.output().map_err(|e| FirmwareError::Build {
+        dir: dir.to_owned(),
+        stderr: format!("cannot run cargo: {e}"),
+    })?;
     if !out.status.success() {
         let stderr = String::from_utf8_lossy(&out.stderr);
         let tail: Vec<&str> = stderr.lines().rev().take(40).collect();
@@ -138,14 +234,21 @@ pub fn build(
             stderr: tail.into_iter().rev().collect::<Vec<_>>().join("\n"),
         });
     }
-    Ok(target_dir.join(TARGET).join("release").join(bin))
+    Ok(target_dir.join(core.target()).join("release").join(bin))
 }
 
 /// Runs `elf` under QEMU until it exits (at most `timeout`) and returns its
 /// stdout; a non-zero exit or a missing `done` line is an error.
 pub fn run(elf: &Path, timeout: Duration) -> Result<String, FirmwareError> {
+    run_on(Core::M4F, elf, timeout)
+}
+
+/// [`run`] on `core`'s QEMU board.
+pub fn run_on(core: Core, elf: &Path, timeout: Duration) -> Result<String, FirmwareError> {
+    let (cpu, machine) = core.qemu_board();
     let mut child = Command::new(qemu_program())
-        .args(QEMU_ARGS)
+        .args(["-cpu", cpu, "-machine", machine])
+        .args(&QEMU_ARGS[4..])
         .arg("-kernel")
         .arg(elf)
         .stdin(Stdio::null())

@@ -36,7 +36,9 @@ pub struct FirmwareFigures {
 /// Whether the stage can run here; `Err` says what to install.
 pub fn available() -> Result<String, FirmwareError> {
     if !firmware::target_installed() {
-        return Err(FirmwareError::MissingTarget);
+        return Err(FirmwareError::MissingTarget {
+            target: firmware::TARGET,
+        });
     }
     firmware::qemu()
 }
