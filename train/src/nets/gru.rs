@@ -127,11 +127,18 @@ impl Gru {
             reset: vec![false; b],
             h0: std::mem::replace(h, DMatrix::zeros(0, 0)),
         };
-        *h = self.forward(x, &seq).0;
+        // Acting needs no backward pass: no cache.
+        *h = self.run(x, &seq, false).0;
     }
 
     /// The states after every step, `[H, T·B]`, for inputs `x` (`[I, T·B]`).
     pub fn forward(&self, x: &DMatrix<f64>, seq: &Seq) -> (DMatrix<f64>, GruCache) {
+        self.run(x, seq, true)
+    }
+
+    /// [`Gru::forward`]; without `keep` the cache's per-step matrices are
+    /// left empty (acting needs no backward pass).
+    fn run(&self, x: &DMatrix<f64>, seq: &Seq, keep: bool) -> (DMatrix<f64>, GruCache) {
         let (t_n, b) = (seq.steps, seq.width);
         let hd = self.hidden();
         let total = t_n * b;
@@ -147,15 +154,16 @@ impl Gru {
             &b_ih,
             &dense::cols(&x, 0, total),
         );
+        let cached = if keep { total } else { 0 };
         let mut c = GruCache {
             w_ih,
             w_hh,
             x,
-            h_prev: DMatrix::zeros(hd, total),
-            r: DMatrix::zeros(hd, total),
-            z: DMatrix::zeros(hd, total),
-            n: DMatrix::zeros(hd, total),
-            gh_n: DMatrix::zeros(hd, total),
+            h_prev: DMatrix::zeros(hd, cached),
+            r: DMatrix::zeros(hd, cached),
+            z: DMatrix::zeros(hd, cached),
+            n: DMatrix::zeros(hd, cached),
+            gh_n: DMatrix::zeros(hd, cached),
             steps: t_n,
             width: b,
             reset: seq.reset.clone(),
@@ -187,6 +195,15 @@ impl Gru {
                 let (gh_z, gh_n) = rest.split_at(hd);
                 let range = col * hd..(col + 1) * hd;
                 let out = &mut hs.as_mut_slice()[range.clone()];
+                if !keep {
+                    for i in 0..hd {
+                        let r = gpo_runtime::activation::sigmoid_select(gi_r[i] + gh_r[i]);
+                        let z = gpo_runtime::activation::sigmoid_select(gi_z[i] + gh_z[i]);
+                        let n = gpo_runtime::activation::tanh_select(gi_n[i] + r * gh_n[i]);
+                        out[i] = (1.0 - z) * n + z * hp[i];
+                    }
+                    continue;
+                }
                 let cr = &mut c.r.as_mut_slice()[range.clone()];
                 let cz = &mut c.z.as_mut_slice()[range.clone()];
                 let cn = &mut c.n.as_mut_slice()[range.clone()];
@@ -219,9 +236,9 @@ impl Gru {
         let mut dgh_all = DMatrix::<f32>::zeros(3 * hd, total);
         let mut carry = DMatrix::<f32>::zeros(hd, b);
         let whh_t = dense::cols_t(&c.w_hh, 0, c.w_hh.ncols());
+        let mut dh_prev = DMatrix::<f32>::zeros(hd, b);
         for t in (0..t_n).rev() {
             let at = t * b;
-            let mut dh_prev = DMatrix::<f32>::zeros(hd, b);
             for j in 0..b {
                 let col = at + j;
                 let gi = &mut dgi_all.as_mut_slice()[col * 3 * hd..(col + 1) * 3 * hd];
@@ -263,7 +280,7 @@ impl Gru {
                     dh_prev.column_mut(j).fill(0.0);
                 }
             }
-            carry = dh_prev;
+            std::mem::swap(&mut carry, &mut dh_prev);
         }
         dense::add_f32(&mut self.w_hh.grad, &times_t(&dgh_all, &c.h_prev));
         dense::add_row_sums(&mut self.b_hh.grad, &dgh_all);
