@@ -56,7 +56,13 @@ pub fn decode<T: DeserializeOwned>(
 ) -> Result<T> {
     let value: Value = serde_json::from_slice(bytes).map_err(|e| json_error(path, ".", &e))?;
     check_header(path, &value, format, version)?;
-    check_layer_types(path, &value, String::new())?;
+    // A quantised model's layers are its own kinds.
+    let known: &[&str] = if format == crate::qmodel::QMODEL_FORMAT {
+        &crate::qmodel::QLAYER_TYPES
+    } else {
+        &LAYER_TYPES
+    };
+    check_layer_types(path, &value, String::new(), known)?;
     let mut track = serde_path_to_error::Track::new();
     let de = serde_path_to_error::Deserializer::new(value, &mut track);
     T::deserialize(de).map_err(|e| {
@@ -114,7 +120,7 @@ fn check_header(path: &Path, value: &Value, format: &'static str, version: u64) 
 }
 
 /// Walks every array under a key named `layers` and checks each `type`.
-fn check_layer_types(path: &Path, value: &Value, at: String) -> Result<()> {
+fn check_layer_types(path: &Path, value: &Value, at: String, known: &[&str]) -> Result<()> {
     match value {
         Value::Object(map) => {
             for (key, child) in map {
@@ -131,25 +137,25 @@ fn check_layer_types(path: &Path, value: &Value, at: String) -> Result<()> {
                             }
                         }
                         if let Some(name) = item.get("type").and_then(Value::as_str) {
-                            if !LAYER_TYPES.contains(&name) {
+                            if !known.contains(&name) {
                                 return Err(ExportError::UnknownLayer {
                                     path: path.to_owned(),
                                     field: format!("{here}[{i}].type"),
                                     name: name.to_owned(),
-                                    known: LAYER_TYPES.join(", "),
+                                    known: known.join(", "),
                                 });
                             }
                         }
                     }
                 }
-                check_layer_types(path, child, here)?;
+                check_layer_types(path, child, here, known)?;
             }
             Ok(())
         }
         Value::Array(items) => items
             .iter()
             .enumerate()
-            .try_for_each(|(i, item)| check_layer_types(path, item, format!("{at}[{i}]"))),
+            .try_for_each(|(i, item)| check_layer_types(path, item, format!("{at}[{i}]"), known)),
         _ => Ok(()),
     }
 }

@@ -8,6 +8,8 @@
 //! - [`reference`](mod@reference): an independent f64 forward pass for tolerance checks.
 //! - [`codegen`]: model → crate; [`report`]: flash, RAM, MACs.
 //! - [`onnx`]: ONNX import and export; [`nnet`]: `.nnet` import.
+//! - [`quantize`](mod@quantize): model → int8 [`qmodel`] (`qmodel.json`),
+//!   run on the host by [`qinterp`] in `gpo_runtime::quant`'s arithmetic.
 //!
 //! A model built in code (a trained one comes from [`freeze::freeze_file`]
 //! on a checkpoint), run through the interpreter and generated as a crate:
@@ -62,6 +64,9 @@ pub mod network;
 pub mod nnet;
 pub mod onnx;
 pub mod output;
+pub mod qinterp;
+pub mod qmodel;
+pub mod quantize;
 pub mod reference;
 pub mod report;
 pub mod temporaries;

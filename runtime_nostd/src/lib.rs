@@ -52,5 +52,6 @@ pub mod head;
 pub mod history;
 pub mod normalize;
 pub mod policy;
+pub mod quant;
 
 pub use policy::{first_non_finite, NonFinite, Policy};

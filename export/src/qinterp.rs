@@ -1,0 +1,141 @@
+//! Runs a `qmodel.json` on the host through `gpo_runtime::quant`'s kernels: the same integer arithmetic as a generated quantised controller, so the same actions.
+
+use gpo_runtime::quant::{argmax_i8, lookup, lut, qdense_slice, quantize_input};
+
+use crate::error::ModelError;
+use crate::interp::Action;
+use crate::qmodel::{QHead, QLayer, QModel, TABLE_LEN};
+
+/// One layer with its parameters flattened for the kernels.
+#[derive(Debug, Clone)]
+enum Step {
+    Dense {
+        /// `[out·in]`, row-major.
+        w: Vec<i8>,
+        b: Vec<i32>,
+        m0: Vec<i32>,
+        shift: Vec<i8>,
+    },
+    Table(Box<[i8; TABLE_LEN]>),
+}
+
+/// A validated quantised model, ready to act.
+#[derive(Debug, Clone)]
+pub struct QInterpreter {
+    a: Vec<f32>,
+    c: Vec<f32>,
+    steps: Vec<Step>,
+    /// Continuous heads' tables, `[A]`; empty for argmax.
+    tables: Vec<[f32; TABLE_LEN]>,
+    argmax: bool,
+    cur: Vec<i8>,
+    next: Vec<i8>,
+}
+
+impl QInterpreter {
+    /// Validates `model` and prepares buffers.
+    pub fn new(model: &QModel) -> Result<Self, ModelError> {
+        model.validate()?;
+        let steps = model
+            .layers
+            .iter()
+            .map(|l| match l {
+                QLayer::Dense {
+                    weight,
+                    bias,
+                    multiplier,
+                    shift,
+                    ..
+                } => Step::Dense {
+                    w: weight.concat(),
+                    b: bias.clone(),
+                    m0: multiplier.clone(),
+                    shift: shift.clone(),
+                },
+                QLayer::Table { table, .. } => {
+                    let mut t = Box::new([0i8; TABLE_LEN]);
+                    t.copy_from_slice(table);
+                    Step::Table(t)
+                }
+            })
+            .collect();
+        let (tables, argmax) = match &model.head {
+            QHead::Argmax { .. } => (Vec::new(), true),
+            QHead::Tables { tables, .. } => (
+                tables
+                    .iter()
+                    .map(|t| {
+                        let mut a = [0.0; TABLE_LEN];
+                        a.copy_from_slice(t);
+                        a
+                    })
+                    .collect(),
+                false,
+            ),
+        };
+        Ok(QInterpreter {
+            a: model.input.a.clone(),
+            c: model.input.c.clone(),
+            steps,
+            tables,
+            argmax,
+            cur: Vec::new(),
+            next: Vec::new(),
+        })
+    }
+
+    /// Observation length.
+    pub fn obs_dim(&self) -> usize {
+        self.a.len()
+    }
+
+    /// The int8 values the head reads (the last layer's output).
+    pub fn head_input(&mut self, obs: &[f32]) -> Result<&[i8], ModelError> {
+        self.run(obs)?;
+        Ok(&self.cur)
+    }
+
+    /// One control step.
+    pub fn act(&mut self, obs: &[f32]) -> Result<Action, ModelError> {
+        self.run(obs)?;
+        Ok(if self.argmax {
+            Action::Discrete(argmax_i8(&self.cur))
+        } else {
+            Action::Continuous(
+                self.cur
+                    .iter()
+                    .zip(&self.tables)
+                    .map(|(q, t)| lookup(t, *q))
+                    .collect(),
+            )
+        })
+    }
+
+    fn run(&mut self, obs: &[f32]) -> Result<(), ModelError> {
+        if obs.len() != self.a.len() {
+            return Err(ModelError::DimMismatch {
+                field: "obs".into(),
+                expected: self.a.len(),
+                got: obs.len(),
+            });
+        }
+        self.cur.clear();
+        self.cur.extend(
+            obs.iter()
+                .zip(self.a.iter().zip(&self.c))
+                .map(|(x, (a, c))| quantize_input(*x, *a, *c)),
+        );
+        for step in &self.steps {
+            match step {
+                Step::Dense { w, b, m0, shift } => {
+                    self.next.clear();
+                    self.next.resize(b.len(), 0);
+                    qdense_slice(w, b, m0, shift, &self.cur, &mut self.next);
+                    std::mem::swap(&mut self.cur, &mut self.next);
+                }
+                Step::Table(t) => lut(&mut self.cur, t),
+            }
+        }
+        Ok(())
+    }
+}
