@@ -124,7 +124,12 @@ fn check_firmware(core: Core, features: &[&str]) -> Vec<(String, f64)> {
     let mut onnx_mlp_interp = Interpreter::new(&onnx_mlp_model).unwrap();
     let mut onnx_gru_interp = Interpreter::new(&onnx_gru_model).unwrap();
     let mut onnx_gru_host = fixture_onnx_gru::Controller::new();
-    let (mut n_mlp, mut n_gru, mut n_onnx_mlp, mut n_onnx_gru) = (0, 0, 0, 0);
+    // The int8 golden: integer kernels, the same on every core.
+    let int8_model =
+        gpo_export::qmodel::QModel::load(&support::golden_dir("mlp-int8").join("qmodel.json"))
+            .unwrap();
+    let mut int8_interp = gpo_export::qinterp::QInterpreter::new(&int8_model).unwrap();
+    let (mut n_mlp, mut n_gru, mut n_onnx_mlp, mut n_onnx_gru, mut n_int8) = (0, 0, 0, 0, 0);
     for sample in &parsed.samples {
         match sample.name.as_str() {
             "mlp" => {
@@ -188,12 +193,22 @@ fn check_firmware(core: Core, features: &[&str]) -> Vec<(String, f64)> {
                 );
                 n_onnx_gru += 1;
             }
+            "mlp-int8" => {
+                let obs: [f32; fixture_mlp_int8::OBS_DIM] = sample.obs.clone().try_into().unwrap();
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+                let firmware = bits(&sample.action);
+                let host = bits(&fixture_mlp_int8::Controller::new().act(&obs));
+                let interp = bits(&int8_interp.act(&obs).unwrap().to_vec());
+                assert_eq!(firmware, host, "mlp-int8 {sample:?}");
+                assert_eq!(firmware, interp, "mlp-int8 {sample:?}");
+                n_int8 += 1;
+            }
             other => panic!("unexpected record {other}"),
         }
     }
     assert!(
-        n_mlp >= 20 && n_gru >= 20 && n_onnx_mlp >= 20 && n_onnx_gru >= 20,
-        "compared {n_mlp} mlp, {n_gru} gru, {n_onnx_mlp} onnx-mlp and {n_onnx_gru} onnx-gru steps"
+        n_mlp >= 20 && n_gru >= 20 && n_onnx_mlp >= 20 && n_onnx_gru >= 20 && n_int8 >= 20,
+        "compared {n_mlp} mlp, {n_gru} gru, {n_onnx_mlp} onnx-mlp, {n_onnx_gru} onnx-gru and {n_int8} mlp-int8 steps"
     );
     assert_eq!(
         parsed.samples.iter().filter(|s| s.after_reset).count(),
@@ -217,6 +232,22 @@ fn check_firmware(core: Core, features: &[&str]) -> Vec<(String, f64)> {
     let mut figures =
         format!("[{build}] instructions per SysTick tick (calibrated): {per_tick:.2}\n");
     let mut per_mac_all = Vec::new();
+    // The int8 controller against the f32 one on the same network.
+    let int8 = parsed.instructions("mlp-int8").expect("timing line");
+    let f32_mlp = parsed.instructions("mlp").expect("timing line");
+    let int8_stack = parsed.stack("mlp-int8").expect("stack line");
+    figures += &format!(
+        "mlp-int8: {int8:.0} instructions per inference, {} MACs, {:.2} instructions per MAC (the f32 mlp takes {:.1}x as many); stack high-water mark {int8_stack} B; flash for parameters {} B (f32: {} B)\n",
+        fixture_mlp_int8::MACS,
+        int8 / fixture_mlp_int8::MACS as f64,
+        f32_mlp / int8,
+        fixture_mlp_int8::WEIGHT_BYTES,
+        fixture_mlp::WEIGHT_BYTES,
+    );
+    assert!(
+        (1.0..12.0).contains(&(int8 / fixture_mlp_int8::MACS as f64)),
+        "mlp-int8: {int8} instructions"
+    );
     for (name, macs) in [
         ("mlp", fixture_mlp::MACS),
         ("gru", fixture_gru::MACS),
@@ -300,7 +331,8 @@ fn check_firmware(core: Core, features: &[&str]) -> Vec<(String, f64)> {
             >= fixture_mlp::WEIGHT_BYTES
                 + fixture_gru::WEIGHT_BYTES
                 + fixture_onnx_mlp::WEIGHT_BYTES
-                + fixture_onnx_gru::WEIGHT_BYTES,
+                + fixture_onnx_gru::WEIGHT_BYTES
+                + fixture_mlp_int8::WEIGHT_BYTES,
         "{figures}"
     );
     print!("{figures}");

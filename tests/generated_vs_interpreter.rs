@@ -48,8 +48,27 @@ fn value() -> impl Strategy<Value = f32> {
 const MLP_TOL: f64 = 2e-6;
 const GRU_TOL: f64 = 2e-6;
 
+static MLP_INT8: LazyLock<gpo_export::qmodel::QModel> = LazyLock::new(|| {
+    gpo_export::qmodel::QModel::load(&support::golden_dir("mlp-int8").join("qmodel.json")).unwrap()
+});
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 10_000, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// The int8 crate and the quantised interpreter: the same actions, bit
+    /// for bit, inside and far outside the calibrated box (saturation), NaN included.
+    #[test]
+    fn mlp_int8_generated_equals_quantized_interpreter_bitwise(
+        obs in prop::array::uniform8(prop_oneof![9 => value(), 1 => Just(f32::NAN)])
+    ) {
+        let mut interp = gpo_export::qinterp::QInterpreter::new(&MLP_INT8).unwrap();
+        let generated = fixture_mlp_int8::Controller::new().act(&obs);
+        let Action::Continuous(interpreted) = interp.act(&obs).unwrap() else { panic!("continuous head") };
+        prop_assert_eq!(generated.map(f32::to_bits).to_vec(), interpreted.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        for (k, a) in generated.iter().enumerate() {
+            prop_assert!((fixture_mlp_int8::ACTION_LOW[k]..=fixture_mlp_int8::ACTION_HIGH[k]).contains(a));
+        }
+    }
 
     #[test]
     fn mlp_generated_equals_interpreter_bitwise(obs in prop::array::uniform8(value())) {

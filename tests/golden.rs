@@ -93,6 +93,28 @@ fn imported_onnx_goldens_are_current() {
     );
 }
 
+/// The golden MLP quantised to int8 ([`support::quantized_mlp`]) and the
+/// crate generated from it (run on every core by `tests/firmware_qemu.rs`).
+#[test]
+fn quantized_golden_is_current() {
+    let mut stale = vec![];
+    let q = support::quantized_mlp();
+    let opts = CodegenOptions {
+        crate_name: "fixture-mlp-int8".into(),
+        runtime: RuntimeDep::Path("../../../runtime_nostd".into()),
+    };
+    let generated = codegen::generate_quantized(&q, &opts).unwrap();
+    let dir = support::golden_dir("mlp-int8");
+    for (rel, bytes) in &generated.files {
+        check_or_update(&dir.join(rel), bytes, &mut stale);
+    }
+    assert!(
+        stale.is_empty(),
+        "quantised goldens differ from what quantize and codegen produce now:\n  {}\nrerun with UPDATE_GOLDEN=1 and review the diff",
+        stale.join("\n  ")
+    );
+}
+
 #[test]
 fn codegen_is_deterministic() {
     let model = freeze::freeze(&support::mlp_checkpoint(), "00").unwrap();

@@ -28,6 +28,37 @@ use crate::qmodel::{
     Calibration, QHead, QInput, QLayer, QModel, QMODEL_FORMAT, QMODEL_VERSION, TABLE_LEN,
 };
 
+/// Calibration observations for a box `[low, high]` (one entry per
+/// observation dimension): every corner while there are at most 2¹⁰ of them
+/// (a first layer's extremes are at corners), then `draws` uniform points
+/// from a ChaCha8 stream seeded with `seed`.
+pub fn box_observations(low: &[f32], high: &[f32], draws: usize, seed: u64) -> Vec<Vec<f32>> {
+    use rand::{Rng, SeedableRng};
+    let d = low.len().min(high.len());
+    let mut out = Vec::new();
+    if d <= 10 {
+        for mask in 0u32..(1 << d) {
+            out.push(
+                (0..d)
+                    .map(|i| if mask >> i & 1 == 1 { high[i] } else { low[i] })
+                    .collect(),
+            );
+        }
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    for _ in 0..draws {
+        out.push(
+            (0..d)
+                .map(|i| {
+                    let t: f32 = rng.gen();
+                    low[i] + (high[i] - low[i]) * t
+                })
+                .collect(),
+        );
+    }
+    out
+}
+
 /// One stage of the float network as the quantiser walks it.
 enum Stage<'a> {
     Dense {

@@ -7,7 +7,7 @@ use gpo_export::interp::{Action, Interpreter};
 use gpo_export::model::Model;
 use gpo_export::qinterp::QInterpreter;
 use gpo_export::qmodel::{QLayer, QModel};
-use gpo_export::quantize::quantize;
+use gpo_export::quantize::{box_observations, quantize};
 
 fn golden(name: &str) -> Model {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -17,16 +17,9 @@ fn golden(name: &str) -> Model {
     Model::load(&p).unwrap()
 }
 
-/// `n` observations uniform in `[−4, 4)` from a fixed xorshift stream.
-fn observations(n: usize, dim: usize, seed: u32) -> Vec<Vec<f32>> {
-    let mut s = seed;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 17;
-        s ^= s << 5;
-        (s >> 8) as f32 * (8.0 / 16_777_216.0) - 4.0
-    };
-    (0..n).map(|_| (0..dim).map(|_| next()).collect()).collect()
+/// `n` observations uniform in `[−4, 4)^dim` (and the corners), from `seed`.
+fn observations(n: usize, dim: usize, seed: u64) -> Vec<Vec<f32>> {
+    box_observations(&vec![-4.0; dim], &vec![4.0; dim], n, seed)
 }
 
 fn continuous(a: Action) -> Vec<f32> {
@@ -39,13 +32,13 @@ fn continuous(a: Action) -> Vec<f32> {
 #[test]
 fn golden_mlp_quantised_acts_like_the_float_model() {
     let model = golden("mlp");
-    let calib = observations(4000, model.obs_dim, 0x1234_5678);
+    let calib = observations(4000, model.obs_dim, 1);
     let q = quantize(&model, &calib, "uniform [-4, 4)^8, 4000 draws").unwrap();
     let mut fi = Interpreter::new(&model).unwrap();
     let mut qi = QInterpreter::new(&q).unwrap();
     let (low, high) = model.head.limits().unwrap();
     let (mut worst, mut sum, mut n) = (0f32, 0f64, 0usize);
-    for o in observations(4000, model.obs_dim, 0x9abc_def1) {
+    for o in observations(4000, model.obs_dim, 2) {
         let f = continuous(fi.act(&o).unwrap());
         let a = continuous(qi.act(&o).unwrap());
         for (k, (x, y)) in f.iter().zip(&a).enumerate() {

@@ -251,6 +251,21 @@ pub fn golden_dir(name: &str) -> PathBuf {
     fixture(&format!("golden/{name}"))
 }
 
+/// The golden MLP (`fixtures/golden/mlp/model.json`) quantised to int8 with
+/// scales calibrated on the firmware's observation box, `[−4, 4]^8` (its
+/// corners and 4000 uniform draws, seed 1): `fixtures/golden/mlp-int8`.
+pub fn quantized_mlp() -> gpo_export::qmodel::QModel {
+    let model = gpo_export::model::Model::load(&golden_dir("mlp").join("model.json")).unwrap();
+    let d = model.obs_dim;
+    let obs = gpo_export::quantize::box_observations(&vec![-4.0; d], &vec![4.0; d], 4000, 1);
+    gpo_export::quantize::quantize(
+        &model,
+        &obs,
+        "box [-4, 4]^8: corners and 4000 uniform draws, seed 1",
+    )
+    .unwrap()
+}
+
 /// Every file under `dir`, as relative paths, sorted.
 pub fn list_files(dir: &Path) -> Vec<PathBuf> {
     fn walk(base: &Path, dir: &Path, out: &mut Vec<PathBuf>) {

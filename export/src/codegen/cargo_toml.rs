@@ -1,7 +1,7 @@
 //! The generated crate's `Cargo.toml`.
 
 use super::RuntimeDep;
-use crate::model::Model;
+use crate::model::Provenance;
 
 /// TOML basic string (quotes and backslashes escaped).
 fn toml_str(s: &str) -> String {
@@ -19,8 +19,7 @@ fn toml_str(s: &str) -> String {
     out
 }
 
-pub(super) fn generate(name: &str, runtime: &RuntimeDep, model: &Model, sha: &str) -> String {
-    let p = &model.provenance;
+pub(super) fn generate(name: &str, runtime: &RuntimeDep, p: &Provenance, sha: &str) -> String {
     let description = format!(
         "GPO controller for {} ({}, seed {}), generated from model sha256:{sha}",
         p.task, p.algo, p.seed

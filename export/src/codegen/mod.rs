@@ -6,7 +6,10 @@
 
 mod cargo_toml;
 mod lib_rs;
+mod quant;
 mod weights_rs;
+
+pub use quant::{generate_quantized, GeneratedQuantCrate};
 
 use std::path::{Path, PathBuf};
 
@@ -100,7 +103,8 @@ pub fn generate(model: &Model, opts: &CodegenOptions) -> Result<GeneratedCrate> 
         files: vec![
             (
                 PathBuf::from("Cargo.toml"),
-                cargo_toml::generate(&opts.crate_name, &opts.runtime, model, &sha).into_bytes(),
+                cargo_toml::generate(&opts.crate_name, &opts.runtime, &model.provenance, &sha)
+                    .into_bytes(),
             ),
             (
                 PathBuf::from("src/lib.rs"),
@@ -115,6 +119,11 @@ pub fn generate(model: &Model, opts: &CodegenOptions) -> Result<GeneratedCrate> 
         report,
         model_sha256: sha,
     })
+}
+
+/// Writes a generated quantised crate to `dir` atomically.
+pub fn write_quantized(dir: &Path, generated: &GeneratedQuantCrate, overwrite: bool) -> Result<()> {
+    crate::output::write_dir(dir, &generated.files, overwrite)
 }
 
 /// Writes a generated crate to `dir` atomically (see [`crate::output`]).

@@ -64,6 +64,28 @@ fn tiled(out: &mut String, rows: &[Vec<f32>], indent: usize) {
     out.push(']');
 }
 
+/// `OBS_NAMES` and `ACTION_NAMES` as `&str` array constants, where given.
+pub(super) fn names(body: &mut String, obs_names: &[String], action_names: &[String]) {
+    for (name, doc, list) in [
+        (
+            "OBS_NAMES",
+            "Observation entries, with their units",
+            obs_names,
+        ),
+        ("ACTION_NAMES", "Action entries", action_names),
+    ] {
+        if !list.is_empty() {
+            let _ = writeln!(body, "\n/// {doc}, `[{}]`.", list.len());
+            let _ = writeln!(body, "pub const {name}: [&str; {}] = [", list.len());
+            for n in list {
+                // `{:?}` of a str is a Rust string literal, escapes included.
+                let _ = writeln!(body, "    {n:?},");
+            }
+            body.push_str("];\n");
+        }
+    }
+}
+
 fn field_vec(out: &mut String, name: &str, values: &[f32], indent: usize) {
     let _ = write!(out, "{}{name}: ", " ".repeat(indent));
     vector(out, values, indent);
@@ -158,24 +180,7 @@ pub(super) fn generate(model: &Model, shape: &Shape, crate_name: &str) -> String
         vector(&mut body, high, 0);
         body.push_str(";\n");
     }
-    for (name, doc, list) in [
-        (
-            "OBS_NAMES",
-            "Observation entries, with their units",
-            &model.obs_names,
-        ),
-        ("ACTION_NAMES", "Action entries", &model.action_names),
-    ] {
-        if !list.is_empty() {
-            let _ = writeln!(body, "\n/// {doc}, `[{}]`.", list.len());
-            let _ = writeln!(body, "pub const {name}: [&str; {}] = [", list.len());
-            for n in list {
-                // `{:?}` of a str is a Rust string literal, escapes included.
-                let _ = writeln!(body, "    {n:?},");
-            }
-            body.push_str("];\n");
-        }
-    }
+    names(&mut body, &model.obs_names, &model.action_names);
     uses.sort_unstable();
     uses.dedup();
     let mut out = String::new();
