@@ -292,3 +292,84 @@ fn missing_file_and_bad_crate_name() {
     assert_eq!(code, 2);
     assert!(err.contains("\"Bad Name\""), "{err}");
 }
+
+/// `--quantize int8`: an integer crate whose qmodel.json is what the
+/// quantiser makes from the same box, the measured difference printed; a
+/// missing or malformed calibration and a recurrent model exit 2 naming what
+/// is wrong, writing nothing.
+#[test]
+fn export_quantize_int8_writes_the_integer_crate_and_refuses_bad_calibration() {
+    let t = tempfile::tempdir().unwrap();
+    let model = support::golden_dir("mlp").join("model.json");
+    let out = t.path().join("int8");
+    let (code, stdout, err) = gpo(&[
+        "export",
+        "--model",
+        s(&model),
+        "--out",
+        s(&out),
+        "--quantize",
+        "int8",
+        "--calibrate-box",
+        "-4:4",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        stdout.contains("int8 crate") && stdout.contains("0.44x"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("largest |int8 action - float action|"),
+        "{stdout}"
+    );
+    for f in ["Cargo.toml", "src/lib.rs", "src/weights.rs", "qmodel.json"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let q = gpo_export::qmodel::QModel::load(&out.join("qmodel.json")).unwrap();
+    let m = gpo_export::model::Model::load(&model).unwrap();
+    let obs = gpo_export::quantize::box_observations(&[-4.0; 8], &[4.0; 8], 4000, 0);
+    let want = gpo_export::quantize::quantize(&m, &obs, &q.calibration.source).unwrap();
+    assert_eq!(q, want);
+
+    for (args, says) in [
+        (vec!["--calibrate-box", "-4:4,1:2"], "has 2 entries"),
+        (vec!["--calibrate-box", "3:1"], "LO <= HI"),
+        (vec!["--calibrate-box", "a:1"], "is not a number"),
+        (vec![], "--calibrate LOG or --calibrate-box"),
+    ] {
+        let bad = t.path().join("bad");
+        let mut argv = vec![
+            "export",
+            "--model",
+            s(&model),
+            "--out",
+            s(&bad),
+            "--quantize",
+            "int8",
+        ];
+        argv.extend(args);
+        let (code, _, err) = gpo(&argv);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains(says), "{err}");
+        assert!(!bad.exists());
+    }
+    let gru = support::golden_dir("gru").join("model.json");
+    let bad = t.path().join("bad");
+    let (code, _, err) = gpo(&[
+        "export",
+        "--model",
+        s(&gru),
+        "--out",
+        s(&bad),
+        "--quantize",
+        "int8",
+        "--calibrate-box",
+        "-1:1",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains(s(&gru)) && err.contains("GRU") && err.contains("layers[3]"),
+        "{err}"
+    );
+    assert!(!bad.exists());
+}

@@ -71,7 +71,7 @@ enum Stage<'a> {
 /// Quantises `model` with scales set by `observations` (raw task units, each
 /// `obs_dim` long; `source` says what they were, for the document).
 pub fn quantize(model: &Model, observations: &[Vec<f32>], source: &str) -> Result<QModel> {
-    let invalid = |e: ModelError| ExportError::invalid(std::path::Path::new("<model>"), e);
+    let invalid = ExportError::Model;
     model.validate().map_err(invalid)?;
     let unsupported = |field: String, reason: &str| {
         invalid(ModelError::Unsupported {

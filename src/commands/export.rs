@@ -4,7 +4,7 @@ use std::path::{Component, Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use clap::Args;
+use clap::{Args, ValueEnum};
 
 use gpo_export::codegen::{self, CodegenOptions, RuntimeDep};
 use gpo_export::freeze;
@@ -39,6 +39,156 @@ pub struct ExportArgs {
     /// Replace DIR (and the --onnx file) if it exists (atomically: the old one is removed only once the new one is in place).
     #[arg(long)]
     force: bool,
+    /// Generate an integer controller instead: int8 weights and activations, int32
+    /// accumulators (`gpo_runtime::quant`), for cores without an FPU. Writes `qmodel.json`
+    /// in DIR; needs --calibrate or --calibrate-box for the activation scales.
+    #[arg(long, value_enum, value_name = "KIND", requires = "out")]
+    quantize: Option<Quantize>,
+    /// Activation scales from the observations of this step log (`gpo rollout`'s run.mcap).
+    #[arg(
+        long,
+        value_name = "LOG",
+        requires = "quantize",
+        conflicts_with = "calibrate_box"
+    )]
+    calibrate: Option<PathBuf>,
+    /// Activation scales from this observation box: `LO:HI` for every entry, or one
+    /// `LO:HI` per entry, comma-separated (its corners and 4000 uniform draws).
+    #[arg(
+        long,
+        value_name = "BOX",
+        requires = "quantize",
+        allow_hyphen_values = true
+    )]
+    calibrate_box: Option<String>,
+}
+
+/// What `--quantize` makes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Quantize {
+    /// Symmetric int8, per-output-channel weights (TFLite/CMSIS-NN's convention).
+    Int8,
+}
+
+/// `LO:HI` or `LO:HI,LO:HI,…` → per-entry bounds for `dim` entries.
+fn parse_box(text: &str, dim: usize) -> Result<(Vec<f32>, Vec<f32>)> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let mut low = Vec::new();
+    let mut high = Vec::new();
+    for (i, p) in parts.iter().enumerate() {
+        let (lo, hi) = p.split_once(':').with_context(|| {
+            format!("--calibrate-box entry {i} is {p:?}: expected LO:HI, e.g. -1.5:2")
+        })?;
+        let lo: f32 = lo
+            .trim()
+            .parse()
+            .with_context(|| format!("--calibrate-box entry {i}: LO {lo:?} is not a number"))?;
+        let hi: f32 = hi
+            .trim()
+            .parse()
+            .with_context(|| format!("--calibrate-box entry {i}: HI {hi:?} is not a number"))?;
+        anyhow::ensure!(
+            lo.is_finite() && hi.is_finite() && lo <= hi,
+            "--calibrate-box entry {i} is {lo}:{hi}: LO and HI must be finite with LO <= HI"
+        );
+        low.push(lo);
+        high.push(hi);
+    }
+    match parts.len() {
+        1 => Ok((vec![low[0]; dim], vec![high[0]; dim])),
+        n if n == dim => Ok((low, high)),
+        n => anyhow::bail!(
+            "--calibrate-box has {n} entries, but the model has {dim} observation entries (give one LO:HI for all, or {dim})"
+        ),
+    }
+}
+
+/// The calibration observations and what they were.
+fn calibration(args: &ExportArgs, model: &Model) -> Result<(Vec<Vec<f32>>, String)> {
+    if let Some(log) = &args.calibrate {
+        let steps = gpo_verify::log::read_log(log)?.steps;
+        anyhow::ensure!(
+            !steps.is_empty(),
+            "{}: the log holds no steps to calibrate on",
+            log.display()
+        );
+        let obs: Vec<Vec<f32>> = steps.into_iter().map(|s| s.obs).collect();
+        let source = format!("{} observations of {}", obs.len(), log.display());
+        return Ok((obs, source));
+    }
+    let Some(text) = &args.calibrate_box else {
+        anyhow::bail!(
+            "--quantize needs --calibrate LOG or --calibrate-box LO:HI for the activation scales"
+        );
+    };
+    let (low, high) = parse_box(text, model.obs_dim)?;
+    let obs = gpo_export::quantize::box_observations(&low, &high, 4000, 0);
+    Ok((
+        obs,
+        format!("box {text}: its corners and 4000 uniform draws, seed 0"),
+    ))
+}
+
+/// `gpo export --quantize`: the int8 crate, and how far its actions are
+/// from the float model's on the calibration observations.
+fn run_quantized(
+    args: &ExportArgs,
+    model: &Model,
+    out: &Path,
+    opts: &CodegenOptions,
+) -> Result<ExitCode> {
+    let (obs, source) = calibration(args, model)?;
+    let from = args.model.as_ref().or(args.checkpoint.as_ref());
+    let q = gpo_export::quantize::quantize(model, &obs, &source)
+        .with_context(|| from.map_or_else(|| "quantising".into(), |p| p.display().to_string()))?;
+    let generated = codegen::generate_quantized(&q, opts)?;
+    codegen::write_quantized(out, &generated, args.force)?;
+    let mut fi = gpo_export::interp::Interpreter::new(model)?;
+    let mut qi = gpo_export::qinterp::QInterpreter::new(&q)?;
+    let (mut worst, mut disagree) = (0f32, 0usize);
+    for o in &obs {
+        fi.reset();
+        match (fi.act(o)?, qi.act(o)?) {
+            (
+                gpo_export::interp::Action::Continuous(a),
+                gpo_export::interp::Action::Continuous(b),
+            ) => {
+                worst = a
+                    .iter()
+                    .zip(&b)
+                    .fold(worst, |m, (x, y)| m.max((x - y).abs()));
+            }
+            (a, b) => disagree += usize::from(a != b),
+        }
+    }
+    say!(
+        "wrote {} (int8 crate `{}`, qmodel sha256:{}, from model sha256:{})",
+        out.display(),
+        opts.crate_name,
+        generated.qmodel_sha256,
+        q.float_sha256
+    );
+    let float_bytes = gpo_export::report::ExportReport::new(model)?.weight_bytes;
+    say!(
+        "flash for parameters {} B (the f32 crate's: {} B, {:.2}x); {} MACs; activation buffers {} B",
+        generated.weight_bytes,
+        float_bytes,
+        generated.weight_bytes as f64 / float_bytes as f64,
+        generated.macs,
+        generated.ram_bytes
+    );
+    if matches!(q.head, gpo_export::qmodel::QHead::Argmax { .. }) {
+        say!(
+            "on the {} calibration observations the int8 action differs from the float one on {disagree}",
+            obs.len()
+        );
+    } else {
+        say!(
+            "on the {} calibration observations the largest |int8 action - float action| is {worst:e} (measured, not certified)",
+            obs.len()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 pub(crate) fn absolute(p: &Path) -> Result<PathBuf> {
@@ -146,6 +296,9 @@ pub fn run(args: &ExportArgs) -> Result<ExitCode> {
         crate_name: args.name.clone().unwrap_or_else(|| default_name(&out)),
         runtime,
     };
+    if args.quantize.is_some() {
+        return run_quantized(args, &model, &out, &opts);
+    }
     let generated = codegen::generate(&model, &opts)?;
     codegen::write(&out, &generated, args.force)?;
     say!(

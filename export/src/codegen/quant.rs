@@ -64,9 +64,7 @@ fn floats(out: &mut String, values: &[f32], indent: usize) {
 /// Generates the crate for `q` (validated first).
 pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<GeneratedQuantCrate> {
     check_crate_name(&opts.crate_name)?;
-    let action_dim = q
-        .validate()
-        .map_err(|e| ExportError::invalid(std::path::Path::new("<qmodel>"), e))?;
+    let action_dim = q.validate().map_err(ExportError::Model)?;
     let json = q.to_bytes()?;
     let sha = crate::document::sha256_hex(&json);
     let head_line = header(&sha);
@@ -236,7 +234,7 @@ pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<Generated
         );
     }
     let _ = writeln!(l, "/// sha256 of the `qmodel.json` this crate was generated from.\npub const QMODEL_SHA256: &str = \"{sha}\";\n");
-    let _ = writeln!(l, "/// sha256 of the float `model.json` it was quantised from.\npub const FLOAT_MODEL_SHA256: &str = \"{}\";\n", q.float_sha256);
+    let _ = writeln!(l, "/// sha256 of the float `model.json` it was quantised from.\npub const FLOAT_MODEL_SHA256: &str =\n    \"{}\";\n", q.float_sha256);
     let _ = writeln!(
         l,
         "/// Bytes of parameters (flash).\npub const WEIGHT_BYTES: usize = {};\n",
@@ -266,7 +264,7 @@ pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<Generated
     }
     l.push_str("    /// Feed-forward: nothing to reset.\n    fn reset(&mut self) {}\n");
     l.push_str("    fn act(&mut self, obs: &[f32; OBS_DIM]) -> Self::Action {\n");
-    l.push_str("        let mut x = [0i8; OBS_DIM];\n        for (q, (o, (a, c))) in x\n            .iter_mut()\n            .zip(obs.iter().zip(weights::INPUT_A.iter().zip(&weights::INPUT_C)))\n        {\n            *q = quantize_input(*o, *a, *c);\n        }\n");
+    l.push_str("        let mut x = [0i8; OBS_DIM];\n        let inputs = obs.iter().zip(&weights::INPUT_A).zip(&weights::INPUT_C);\n        for (q, ((o, a), c)) in x.iter_mut().zip(inputs) {\n            *q = quantize_input(*o, *a, *c);\n        }\n");
     let (mut cur, mut dn, mut tn) = ("x".to_string(), 0, 0);
     for (k, layer) in q.layers.iter().enumerate() {
         match layer {
