@@ -244,9 +244,12 @@ fn check_firmware(core: Core, features: &[&str]) -> Vec<(String, f64)> {
         fixture_mlp_int8::WEIGHT_BYTES,
         fixture_mlp::WEIGHT_BYTES,
     );
+    // Thumb-1's eight low registers make the M0 spill the block's accumulators.
+    let int8_max = if core == Core::M0 { 16.0 } else { 8.0 };
     assert!(
-        (1.0..12.0).contains(&(int8 / fixture_mlp_int8::MACS as f64)),
-        "mlp-int8: {int8} instructions"
+        (1.0..int8_max).contains(&(int8 / fixture_mlp_int8::MACS as f64)),
+        "mlp-int8: {int8} instructions on the {}",
+        core.name()
     );
     for (name, macs) in [
         ("mlp", fixture_mlp::MACS),

@@ -1,6 +1,7 @@
 //! Runs a `qmodel.json` on the host through `gpo_runtime::quant`'s kernels: the same integer arithmetic as a generated quantised controller, so the same actions.
 
-use gpo_runtime::quant::{argmax_i8, lookup, lut, qdense_slice, quantize_input};
+use gpo_runtime::dense::tile_of;
+use gpo_runtime::quant::{argmax_i8, lookup, lut, qdense_tiled, quantize_input, QLANES};
 
 use crate::error::ModelError;
 use crate::interp::Action;
@@ -10,7 +11,7 @@ use crate::qmodel::{QHead, QLayer, QModel, TABLE_LEN};
 #[derive(Debug, Clone)]
 enum Step {
     Dense {
-        /// `[out·in]`, row-major.
+        /// `[out·in]`, tiled in blocks of `QLANES` (as the generated crate holds them).
         w: Vec<i8>,
         b: Vec<i32>,
         m0: Vec<i32>,
@@ -47,7 +48,13 @@ impl QInterpreter {
                     shift,
                     ..
                 } => Step::Dense {
-                    w: weight.concat(),
+                    w: {
+                        let rows = weight.concat();
+                        let mut w = vec![0i8; rows.len()];
+                        let inputs = weight.first().map_or(0, Vec::len);
+                        tile_of(QLANES, &rows, inputs, weight.len(), &mut w);
+                        w
+                    },
                     b: bias.clone(),
                     m0: multiplier.clone(),
                     shift: shift.clone(),
@@ -130,7 +137,7 @@ impl QInterpreter {
                 Step::Dense { w, b, m0, shift } => {
                     self.next.clear();
                     self.next.resize(b.len(), 0);
-                    qdense_slice(w, b, m0, shift, &self.cur, &mut self.next);
+                    qdense_tiled(w, b, m0, shift, &self.cur, &mut self.next);
                     std::mem::swap(&mut self.cur, &mut self.next);
                 }
                 Step::Table(t) => lut(&mut self.cur, t),

@@ -36,19 +36,41 @@ pub struct Dense<const I: usize, const O: usize, const N: usize> {
 /// The block widths that cover `outputs`: as many [`LANES`] as fit, then
 /// at most one each of 8, 4, 2 and 1.
 pub fn blocks(outputs: usize) -> impl Iterator<Item = usize> {
-    let full = core::iter::repeat_n(LANES, outputs / LANES);
-    let rest = outputs % LANES;
-    full.chain([8, 4, 2, 1].into_iter().filter(move |b| rest & b != 0))
+    blocks_of(LANES, outputs)
+}
+
+/// [`blocks`] for full blocks of `lanes` (a power of two, at most 16): as
+/// many as fit, then at most one each of the smaller powers of two.
+pub fn blocks_of(lanes: usize, outputs: usize) -> impl Iterator<Item = usize> {
+    let lanes = lanes.max(1);
+    let full = core::iter::repeat_n(lanes, outputs / lanes);
+    let rest = outputs % lanes;
+    full.chain(
+        [8, 4, 2, 1]
+            .into_iter()
+            .filter(move |b| *b < lanes && rest & b != 0),
+    )
 }
 
 /// Position of `W[o][i]` in the tiled array of a layer with `inputs` inputs
 /// and `outputs` outputs (`None` if out of range).
 pub fn tiled_index(inputs: usize, outputs: usize, o: usize, i: usize) -> Option<usize> {
+    tiled_index_of(LANES, inputs, outputs, o, i)
+}
+
+/// [`tiled_index`] for blocks of [`blocks_of`]`(lanes, ·)`.
+pub fn tiled_index_of(
+    lanes: usize,
+    inputs: usize,
+    outputs: usize,
+    o: usize,
+    i: usize,
+) -> Option<usize> {
     if o >= outputs || i >= inputs {
         return None;
     }
     let mut start = 0;
-    for width in blocks(outputs) {
+    for width in blocks_of(lanes, outputs) {
         if o < start + width {
             return Some(start * inputs + i * width + (o - start));
         }
@@ -59,15 +81,23 @@ pub fn tiled_index(inputs: usize, outputs: usize, o: usize, i: usize) -> Option<
 
 /// Writes row-major weights `w[o·inputs + i]` into `out` in the tiled
 /// layout. Does nothing unless both have `inputs·outputs` values.
-pub fn tile(w: &[f32], inputs: usize, outputs: usize, out: &mut [f32]) {
+pub fn tile<T: Copy>(w: &[T], inputs: usize, outputs: usize, out: &mut [T]) {
+    tile_of(LANES, w, inputs, outputs, out);
+}
+
+/// [`tile`] for blocks of [`blocks_of`]`(lanes, ·)` (the int8 kernels use 8:
+/// a Cortex-M3 has thirteen general registers, not sixteen accumulators' worth).
+pub fn tile_of<T: Copy>(lanes: usize, w: &[T], inputs: usize, outputs: usize, out: &mut [T]) {
     let n = inputs * outputs;
     if w.len() != n || out.len() != n {
         return;
     }
     for o in 0..outputs {
         for i in 0..inputs {
-            if let (Some(t), Some(v)) = (tiled_index(inputs, outputs, o, i), w.get(o * inputs + i))
-            {
+            if let (Some(t), Some(v)) = (
+                tiled_index_of(lanes, inputs, outputs, o, i),
+                w.get(o * inputs + i),
+            ) {
                 if let Some(slot) = out.get_mut(t) {
                     *slot = *v;
                 }

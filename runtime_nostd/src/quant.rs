@@ -108,12 +108,18 @@ pub fn qdense_row(w: &[i8], b: i32, m0: i32, shift: i8, x: &[i8]) -> i8 {
     saturate_i8(requantize(acc, m0, shift))
 }
 
-/// A quantised dense layer of `I` inputs and `O` outputs: `w` row-major
-/// `[O][I]` (`N = I·O`), `b` the int32 biases (in units of input scale ×
-/// weight scale), `m0`/`shift` each output's requantisation multiplier.
+/// Outputs per full block of the int8 kernel: eight i32 accumulators fit a
+/// Cortex-M3's registers beside the pointers and the input.
+pub const QLANES: usize = 8;
+
+/// A quantised dense layer of `I` inputs and `O` outputs: `w` the `N = I·O`
+/// int8 weights **tiled** in blocks of [`QLANES`] (`gpo_runtime::dense`'s
+/// layout with `tile_of(QLANES, …)`), `b` the int32 biases (in units of
+/// input scale × weight scale), `m0`/`shift` each output's requantisation
+/// multiplier.
 #[derive(Debug, Clone, PartialEq)]
 pub struct QDense<const I: usize, const O: usize, const N: usize> {
-    /// `[O][I]` int8 weights, row-major.
+    /// `I·O` int8 weights, tiled.
     pub w: [i8; N],
     /// int32 biases.
     pub b: [i32; O],
@@ -131,12 +137,99 @@ pub fn qdense<const I: usize, const O: usize, const N: usize>(
     y: &mut [i8; O],
 ) {
     const { assert!(N == I * O, "a QDense<I, O, N> holds N = I·O weights") };
-    qdense_slice(&layer.w, &layer.b, &layer.m0, &layer.shift, x, y);
+    qdense_tiled(&layer.w, &layer.b, &layer.m0, &layer.shift, x, y);
 }
 
-/// [`qdense`] on slices of run-time length (the interpreter's form; the
-/// same rows, so the same values). Outputs whose row is missing are left
-/// untouched; callers validate shapes first.
+/// [`qdense`] on slices of run-time length, `w` tiled (the interpreter's
+/// form). Integer sums are exact modulo 2³², so every output equals
+/// [`qdense_row`] on its row. Does nothing unless every length fits.
+#[inline]
+pub fn qdense_tiled(w: &[i8], b: &[i32], m0: &[i32], shift: &[i8], x: &[i8], y: &mut [i8]) {
+    let o = b.len();
+    if w.len() != x.len() * o || y.len() != o || m0.len() != o || shift.len() != o {
+        return;
+    }
+    let (mut w, mut b, mut m0, mut shift, mut y): QRest<'_, '_, '_> = (w, b, m0, shift, y);
+    while b.len() >= QLANES {
+        (w, b, m0, shift, y) = qfront::<QLANES>(w, b, m0, shift, x, y);
+    }
+    if b.len() & 4 != 0 {
+        (w, b, m0, shift, y) = qfront::<4>(w, b, m0, shift, x, y);
+    }
+    if b.len() & 2 != 0 {
+        (w, b, m0, shift, y) = qfront::<2>(w, b, m0, shift, x, y);
+    }
+    if b.len() & 1 != 0 {
+        qfront::<1>(w, b, m0, shift, x, y);
+    }
+}
+
+/// The parameters after the first `L` outputs.
+type QRest<'w, 'b, 'y> = (&'w [i8], &'b [i32], &'b [i32], &'b [i8], &'y mut [i8]);
+
+/// Splits `L` outputs off the front (without a panicking index) and runs their block.
+#[inline(always)]
+fn qfront<'w, 'b, 'y, const L: usize>(
+    w: &'w [i8],
+    b: &'b [i32],
+    m0: &'b [i32],
+    shift: &'b [i8],
+    x: &[i8],
+    y: &'y mut [i8],
+) -> QRest<'w, 'b, 'y> {
+    let (Some((bh, bt)), Some((mh, mt)), Some((sh, st))) = (
+        b.split_at_checked(L),
+        m0.split_at_checked(L),
+        shift.split_at_checked(L),
+    ) else {
+        return (&[], &[], &[], &[], &mut []);
+    };
+    let Some((yh, yt)) = y.split_at_mut_checked(L) else {
+        return (&[], &[], &[], &[], &mut []);
+    };
+    (qblock::<L>(w, bh, mh, sh, x, yh), bt, mt, st, yt)
+}
+
+/// One block of `L` outputs at the front of `w` (`x.len()·L` weights, input
+/// after input): the accumulators stay in registers, each weight costs one
+/// sign-extending load and one multiply-accumulate. Returns the weights after it.
+#[inline(always)]
+fn qblock<'w, const L: usize>(
+    w: &'w [i8],
+    b: &[i32],
+    m0: &[i32],
+    shift: &[i8],
+    x: &[i8],
+    y: &mut [i8],
+) -> &'w [i8] {
+    let Some((here, rest)) = w.split_at_checked(x.len() * L) else {
+        return &[];
+    };
+    let (Ok(b), Ok(m0), Ok(shift)) = (
+        <&[i32; L]>::try_from(b),
+        <&[i32; L]>::try_from(m0),
+        <&[i8; L]>::try_from(shift),
+    ) else {
+        return rest;
+    };
+    let mut acc = *b;
+    for (wi, xi) in here.chunks_exact(L).zip(x) {
+        let Ok(wi) = <&[i8; L]>::try_from(wi) else {
+            break;
+        };
+        let xv = i32::from(*xi);
+        for (a, wv) in acc.iter_mut().zip(wi) {
+            *a = a.wrapping_add(i32::from(*wv) * xv);
+        }
+    }
+    for (((yo, a), m), s) in y.iter_mut().zip(&acc).zip(m0).zip(shift) {
+        *yo = saturate_i8(requantize(*a, *m, *s));
+    }
+    rest
+}
+
+/// The row-major reference form of [`qdense_tiled`] (`w` is `[y.len()][x.len()]`):
+/// the same values; the tests hold the blocked kernel to it.
 #[inline]
 pub fn qdense_slice(w: &[i8], b: &[i32], m0: &[i32], shift: &[i8], x: &[i8], y: &mut [i8]) {
     if x.is_empty() {
@@ -249,6 +342,35 @@ mod tests {
     }
 
     #[test]
+    fn blocked_kernel_equals_the_row_form_for_every_block_width() {
+        // 23 outputs: blocks of 8, 8, 4, 2, 1; 5 inputs; values over the whole int8 range.
+        const I: usize = 5;
+        const O: usize = 23;
+        let mut s = 0x2545_f491u32;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            s
+        };
+        for _ in 0..200 {
+            let rows: std::vec::Vec<i8> = (0..I * O).map(|_| next() as i8).collect();
+            let b: std::vec::Vec<i32> = (0..O).map(|_| (next() as i32) >> 12).collect();
+            let m0: std::vec::Vec<i32> = (0..O)
+                .map(|_| (1 << 30) + (next() >> 2) as i32 % (1 << 30))
+                .collect();
+            let shift: std::vec::Vec<i8> = (0..O).map(|_| -((next() % 12) as i8)).collect();
+            let x: std::vec::Vec<i8> = (0..I).map(|_| next() as i8).collect();
+            let mut tiled = std::vec![0i8; I * O];
+            crate::dense::tile_of(QLANES, &rows, I, O, &mut tiled);
+            let (mut a, mut r) = (std::vec![0i8; O], std::vec![0i8; O]);
+            qdense_tiled(&tiled, &b, &m0, &shift, &x, &mut a);
+            qdense_slice(&rows, &b, &m0, &shift, &x, &mut r);
+            assert_eq!(a, r);
+        }
+    }
+
+    #[test]
     fn rounding_to_int8_saturates_and_rounds_half_away() {
         assert_eq!(round_to_i8(0.5), 1);
         assert_eq!(round_to_i8(-0.5), -1);
@@ -264,8 +386,11 @@ mod tests {
 
     #[test]
     fn dense_forms_agree_and_tables_index_by_value() {
+        let rows = [1i8, -2, 3, 127, -128, 0];
+        let mut tiled = [0i8; 6];
+        crate::dense::tile_of(QLANES, &rows, 3, 2, &mut tiled);
         let layer = QDense::<3, 2, 6> {
-            w: [1, -2, 3, 127, -128, 0],
+            w: tiled,
             b: [10, -5],
             m0: [1 << 30, 3 << 29],
             shift: [0, -1],
@@ -277,7 +402,7 @@ mod tests {
         // −266, ·¾ = −199.5 → −199 (high multiply), ·2⁻¹ = −99.5 → −100.
         assert_eq!(y, [-13, -100]);
         let mut z = [0i8; 2];
-        qdense_slice(&layer.w, &layer.b, &layer.m0, &layer.shift, &x, &mut z);
+        qdense_slice(&rows, &layer.b, &layer.m0, &layer.shift, &x, &mut z);
         assert_eq!(y, z);
         let mut table = [0i8; 256];
         for (k, t) in table.iter_mut().enumerate() {

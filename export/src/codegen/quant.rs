@@ -92,7 +92,7 @@ pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<Generated
     let mut w = String::new();
     let _ = writeln!(
         w,
-        "//! Parameters of `{name}`, int8-quantised (`qmodel.json`): weights `[out][in]` row-major, int32 biases, Q31 multipliers, 256-entry tables."
+        "//! Parameters of `{name}`, int8-quantised (`qmodel.json`): weights tiled in blocks of `gpo_runtime::quant::QLANES` outputs, int32 biases, Q31 multipliers, 256-entry tables."
     );
     w.push_str("\nuse gpo_runtime::quant::QDense;\n");
     let _ = writeln!(
@@ -129,7 +129,10 @@ pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<Generated
                     i * o
                 );
                 w.push_str("    w: ");
-                ints(&mut w, &weight.concat(), 4, 6);
+                let rows = weight.concat();
+                let mut tiled = vec![0i8; rows.len()];
+                gpo_runtime::dense::tile_of(gpo_runtime::quant::QLANES, &rows, i, o, &mut tiled);
+                ints(&mut w, &tiled, 4, 6);
                 w.push_str(",\n    b: ");
                 ints(&mut w, bias, 4, 12);
                 w.push_str(",\n    m0: ");
