@@ -64,6 +64,10 @@ pub enum QLayer {
         table: Vec<i8>,
         /// Real value of one int8 step of the output.
         scale: f32,
+        /// Largest `|table[q]·scale − f(q·s_in)|` over all 256 inputs, `f`
+        /// the runtime's f32 function and `s_in` the input's step, in f64:
+        /// the table's own error, measured over every input it can get.
+        max_error: f64,
     },
 }
 

@@ -217,13 +217,20 @@ pub fn quantize(model: &Model, observations: &[Vec<f32>], source: &str) -> Resul
         layers.push(match s {
             Stage::Dense { weight, bias } => dense(weight, bias, scale, s_out),
             Stage::Act(f) => {
-                let table = (0..TABLE_LEN)
-                    .map(|k| round_to_i8(f.apply((k as f32 - 128.0) * scale) / s_out))
+                let exact = |k: usize| f.apply((k as f32 - 128.0) * scale);
+                let table: Vec<i8> = (0..TABLE_LEN)
+                    .map(|k| round_to_i8(exact(k) / s_out))
                     .collect();
+                let max_error = table
+                    .iter()
+                    .enumerate()
+                    .map(|(k, q)| (f64::from(*q) * f64::from(s_out) - f64::from(exact(k))).abs())
+                    .fold(0.0, f64::max);
                 QLayer::Table {
                     function: function_name(*f),
                     table,
                     scale: s_out,
+                    max_error,
                 }
             }
         });

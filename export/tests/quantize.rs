@@ -50,6 +50,26 @@ fn golden_mlp_quantised_acts_like_the_float_model() {
         }
     }
     let mean = sum / n as f64;
+    // Each table is its function rounded to the output grid; on this net
+    // that is within half a step (saturation at the ends could add more).
+    for l in &q.layers {
+        if let QLayer::Table {
+            max_error,
+            scale,
+            function,
+            ..
+        } = l
+        {
+            assert!(
+                *max_error <= 0.5 * f64::from(*scale) * (1.0 + 1e-6),
+                "{function}: {max_error} vs step {scale}"
+            );
+            assert!(
+                *max_error > 0.0,
+                "{function}: a measured error of exactly 0 is implausible"
+            );
+        }
+    }
     println!(
         "golden mlp int8: worst |a_q − a_f| {:.4} of the range, mean {:.5}",
         worst, mean

@@ -177,6 +177,20 @@ fn run_quantized(
         generated.macs,
         generated.ram_bytes
     );
+    for (k, layer) in q.layers.iter().enumerate() {
+        if let gpo_export::qmodel::QLayer::Table {
+            function,
+            max_error,
+            scale,
+            ..
+        } = layer
+        {
+            say!(
+                "layer {k}: {function} as a table, largest error over its 256 inputs {max_error:.3e} ({:.2} of an output step)",
+                max_error / f64::from(*scale)
+            );
+        }
+    }
     if matches!(q.head, gpo_export::qmodel::QHead::Argmax { .. }) {
         say!(
             "on the {} calibration observations the int8 action differs from the float one on {disagree}",

@@ -147,10 +147,11 @@ pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<Generated
                 function,
                 table,
                 scale,
+                max_error,
             } => {
                 let _ = writeln!(
                     w,
-                    "\n/// Layer {k}: {function} as a table, output scale {scale:?} per step."
+                    "\n/// Layer {k}: {function} as a table, output scale {scale:?} per step, largest error {max_error:.3e}."
                 );
                 let _ = write!(w, "pub static TABLE_{table_n}: [i8; 256] = ");
                 ints(&mut w, table, 0, 6);
