@@ -73,7 +73,8 @@ pub fn rounding_doubling_high_mul(a: i32, b: i32) -> i32 {
 #[inline(always)]
 pub fn rounding_divide_by_pot(x: i32, exponent: u32) -> i32 {
     let exponent = exponent.min(31);
-    let mask = ((1i64 << exponent) - 1) as i32;
+    // In 32 bits (a Cortex-M has no 64-bit shift): 2³¹ − 1 at most.
+    let mask = ((1u32 << exponent) - 1) as i32;
     let remainder = x & mask;
     let threshold = (mask >> 1) + i32::from(x < 0);
     (x >> exponent) + i32::from(remainder > threshold)
@@ -87,7 +88,13 @@ pub fn rounding_divide_by_pot(x: i32, exponent: u32) -> i32 {
 pub fn requantize(acc: i32, m0: i32, shift: i8) -> i32 {
     let left = u32::from(shift.max(0).unsigned_abs()).min(31);
     let right = u32::from(shift.min(0).unsigned_abs());
-    let shifted = (i64::from(acc) << left).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+    // The export keeps multipliers below 1 (`left` 0) unless a layer's scales
+    // demand more; only then is the 64-bit saturating shift paid.
+    let shifted = if left == 0 {
+        acc
+    } else {
+        (i64::from(acc) << left).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
+    };
     rounding_divide_by_pot(rounding_doubling_high_mul(shifted, m0), right)
 }
 
