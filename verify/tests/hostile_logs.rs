@@ -248,3 +248,38 @@ fn the_total_decompressed_is_bounded() {
 fn encode(s: &Step) -> Vec<u8> {
     gpo_verify::log::step::encode_json(s)
 }
+
+/// Decoding runs on another thread, batches behind the walk; the problem
+/// reported is still the first in file order, wherever the two kinds fall.
+#[test]
+fn the_first_problem_in_file_order_wins_across_batches() {
+    const N: u64 = 40_000;
+    // (lost step at, undefined channel at, expected field, steps kept)
+    let cases: [(Option<u64>, Option<u64>, &str, usize); 4] = [
+        (Some(20_000), Some(30_000), "message[20000]", 20_000),
+        (Some(35_000), Some(10_000), "channel[7]", 10_000),
+        (Some(1_000), Some(36_000), "message[1000]", 1_000),
+        (None, Some(39_999), "channel[7]", 39_999),
+    ];
+    for (lost, undefined, field_want, kept) in cases {
+        let mut r = Raw::new();
+        r.gpo_preamble(1, &meta());
+        let mut t = 0;
+        for i in 0..N {
+            if Some(i) == lost {
+                t += 1;
+            }
+            let ch = if Some(i) == undefined { 7 } else { 1 };
+            r.step(ch, i as u32, &step(0, t));
+            t += 1;
+        }
+        let bytes = r.finish(None);
+        let p = read(&bytes);
+        match &p.error {
+            Some(LogError::Format { field, .. }) => assert_eq!(field, field_want),
+            other => panic!("expected a format error, got {other:?}"),
+        }
+        assert_eq!(p.steps.len(), kept, "{field_want}");
+        assert_eq!(p.meta, Some(meta()), "{field_want}");
+    }
+}

@@ -108,10 +108,59 @@ struct Cursor<'a> {
     i: usize,
 }
 
-/// A number token: its text and whether it is an integer (no fraction, no exponent).
+/// A number token: its text, whether it is an integer (no fraction, no
+/// exponent), and its value as `digits · 10^exp10` where that fits
+/// (`None` past 19 digits, leading zeros counted, or an exponent past `i32`).
 struct Number<'a> {
     text: &'a str,
     integer: bool,
+    decimal: Option<Decimal>,
+}
+
+/// A token's magnitude as an integer mantissa and a power of ten.
+#[derive(Clone, Copy)]
+struct Decimal {
+    negative: bool,
+    digits: u64,
+    exp10: i32,
+}
+
+/// `10^k` for `k` in `0..=22`: every one exact in `f64` (`5^22 < 2^53`).
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+impl Decimal {
+    /// The value correctly rounded to `f64`, where one IEEE operation on
+    /// exact operands gives it (Clinger's fast path: `digits < 2^53` and
+    /// `|exp10| ≤ 22`, so both operands are exact and the one rounding is
+    /// the only one); `None` otherwise.
+    fn f64_exact(self) -> Option<f64> {
+        if self.digits >= 1 << 53 {
+            return None;
+        }
+        let m = self.digits as f64;
+        let p = *POW10.get(self.exp10.unsigned_abs() as usize)?;
+        let v = if self.exp10 < 0 { m / p } else { m * p };
+        Some(if self.negative { -v } else { v })
+    }
+
+    /// The value correctly rounded to `f32`, through the `f64` fast path:
+    /// the `f64` result `d` is the true value rounded once, and `f32`'s
+    /// midpoints are `f64` values, so `d` lies strictly on the true value's
+    /// side of every midpoint unless it is one, and rounding `d` to `f32`
+    /// then rounds the true value. A `d` on a midpoint (its low 29 bits
+    /// `1 << 28`) is left to the full parser. The fast path's range,
+    /// `[1e-22, 2^53·1e22)`, holds no `f32` subnormal and no overflow.
+    fn f32_exact(self) -> Option<f32> {
+        let d = self.f64_exact()?;
+        const LOW: u64 = (1 << 29) - 1;
+        if d.to_bits() & LOW == 1 << 28 {
+            return None;
+        }
+        Some(d as f32)
+    }
 }
 
 impl Number<'_> {
@@ -121,7 +170,10 @@ impl Number<'_> {
         let v = match (self.integer, self.text.strip_prefix('-')) {
             (true, None) => self.text.parse::<u64>().ok()? as f64,
             (true, Some(digits)) if digits != "0" => self.text.parse::<i64>().ok()? as f64,
-            _ => self.text.parse::<f64>().ok()?,
+            _ => match self.decimal.and_then(Decimal::f64_exact) {
+                Some(v) => v,
+                None => self.text.parse::<f64>().ok()?,
+            },
         };
         v.is_finite().then_some(v)
     }
@@ -133,7 +185,10 @@ impl Number<'_> {
         let v = match (self.integer, self.text.strip_prefix('-')) {
             (true, None) => self.text.parse::<u64>().ok()? as f32,
             (true, Some(digits)) if digits != "0" => self.text.parse::<i64>().ok()? as f32,
-            _ => self.text.parse::<f32>().ok()?,
+            _ => match self.decimal.and_then(Decimal::f32_exact) {
+                Some(v) => v,
+                None => self.text.parse::<f32>().ok()?,
+            },
         };
         v.is_finite().then_some(v)
     }
@@ -172,57 +227,102 @@ impl<'a> Cursor<'a> {
         Some(key)
     }
 
-    fn digits(&mut self) -> usize {
-        let start = self.i;
-        while self.b.get(self.i).is_some_and(u8::is_ascii_digit) {
-            self.i += 1;
+    /// Skips a run of digits, folding them into `acc` (which wraps past
+    /// 19 digits: [`Cursor::number`] counts them and drops the value);
+    /// returns how many there were.
+    fn digits(&mut self, acc: &mut u64) -> usize {
+        // Local copies, so the loop keeps them in registers.
+        let (b, start) = (self.b, self.i);
+        let (mut i, mut a) = (start, *acc);
+        while let Some(&c) = b.get(i) {
+            let d = c.wrapping_sub(b'0');
+            if d > 9 {
+                break;
+            }
+            a = a.wrapping_mul(10).wrapping_add(u64::from(d));
+            i += 1;
         }
-        self.i - start
+        self.i = i;
+        *acc = a;
+        i - start
     }
 
     /// A token of JSON's number grammar: `-? (0 | [1-9][0-9]*) (. [0-9]+)? ([eE] [+-]? [0-9]+)?`.
     fn number(&mut self) -> Option<Number<'a>> {
         self.skip_ws();
         let start = self.i;
-        if self.b.get(self.i) == Some(&b'-') {
+        let negative = self.b.get(self.i) == Some(&b'-');
+        if negative {
             self.i += 1;
         }
-        match self.b.get(self.i)? {
-            b'0' => self.i += 1,
-            b'1'..=b'9' => {
-                self.digits();
+        // Up to 19 digits, leading zeros included, fit a u64 (10^19 - 1 < 2^64).
+        let mut digits = 0u64;
+        let mut count = match self.b.get(self.i)? {
+            b'0' => {
+                self.i += 1;
+                1
             }
+            b'1'..=b'9' => self.digits(&mut digits),
             _ => return None,
-        }
+        };
         let mut integer = true;
+        let mut exp10: Option<i64> = Some(0);
         if self.b.get(self.i) == Some(&b'.') {
             self.i += 1;
             integer = false;
-            if self.digits() == 0 {
+            let n = self.digits(&mut digits);
+            if n == 0 {
                 return None;
             }
+            count = count.saturating_add(n);
+            exp10 = i64::try_from(n).ok().map(|n| -n);
         }
         if let Some(b'e' | b'E') = self.b.get(self.i) {
             self.i += 1;
             integer = false;
-            if let Some(b'+' | b'-') = self.b.get(self.i) {
-                self.i += 1;
-            }
-            if self.digits() == 0 {
+            let sign = match self.b.get(self.i) {
+                Some(b'-') => {
+                    self.i += 1;
+                    -1
+                }
+                Some(b'+') => {
+                    self.i += 1;
+                    1
+                }
+                _ => 1,
+            };
+            let mut e = 0u64;
+            let n = self.digits(&mut e);
+            if n == 0 {
                 return None;
             }
+            exp10 = exp10
+                .filter(|_| n <= 18)
+                .and_then(|a| a.checked_add(sign * i64::try_from(e).ok()?));
         }
         // ASCII by construction, so both ends are character boundaries.
         let text = self.s.get(start..self.i)?;
-        Some(Number { text, integer })
+        let decimal = exp10
+            .and_then(|e| i32::try_from(e).ok())
+            .filter(|_| count <= 19)
+            .map(|exp10| Decimal {
+                negative,
+                digits,
+                exp10,
+            });
+        Some(Number {
+            text,
+            integer,
+            decimal,
+        })
     }
 
     fn unsigned(&mut self) -> Option<u64> {
         let n = self.number()?;
-        if !n.integer || n.text.starts_with('-') {
-            return None;
+        match n.decimal {
+            Some(d) if n.integer && !d.negative => Some(d.digits),
+            _ => None,
         }
-        n.text.parse().ok()
     }
 
     fn floats(&mut self) -> Option<Vec<f32>> {
@@ -318,6 +418,43 @@ mod tests {
         }
     }
 
+    /// The token's `f32` as the fast form reads it in an array.
+    fn fast_f32(text: &str) -> Option<f32> {
+        let mut c = Cursor {
+            s: text,
+            b: text.as_bytes(),
+            i: 0,
+        };
+        let n = c.number()?;
+        (c.i == text.len()).then_some(())?;
+        n.f32()
+    }
+
+    #[test]
+    fn decimal_fast_path_leaves_midpoints_to_the_full_parser() {
+        // 2^24 + 1 and 2^24 + 3 are f32 midpoints, exact in f64: ties go to even.
+        assert_eq!(fast_f32("16777217.0"), Some(16_777_216.0));
+        assert_eq!(fast_f32("16777219.0"), Some(16_777_220.0));
+        assert_eq!(fast_f32("1.6777217e7"), Some(16_777_216.0));
+        // Just either side of the first midpoint.
+        assert_eq!(fast_f32("16777217.000001"), Some(16_777_218.0));
+        assert_eq!(fast_f32("16777216.999999"), Some(16_777_216.0));
+        for text in [
+            "0.1",
+            "-0.0",
+            "1e-22",
+            "9007199254740991e22",
+            "3.4028235e38",
+            "1e-45",
+        ] {
+            assert_eq!(
+                fast_f32(text).map(f32::to_bits),
+                text.parse::<f32>().ok().map(f32::to_bits),
+                "{text}"
+            );
+        }
+    }
+
     /// JSON number texts around the edges of both parsers: signs, zeros,
     /// exponents near the ranges, long mantissas near `f32` midpoints.
     fn number_text() -> impl Strategy<Value = String> {
@@ -361,6 +498,26 @@ mod tests {
                 obs.join(&format!("{sp},{sp}"))
             );
             agrees(body.as_bytes())?;
+        }
+
+        #[test]
+        fn decimal_fast_path_rounds_as_the_standard_parser(
+            digits in "[1-9][0-9]{0,17}",
+            point in 0usize..18,
+            exp in -30i32..30,
+        ) {
+            // Mantissas and exponents in and around the fast path's range.
+            let cut = point.min(digits.len() - 1);
+            let text = format!("{}.{}0e{exp}", &digits[..=cut], &digits[cut + 1..]);
+            let want = text.parse::<f32>().ok().filter(|v| v.is_finite()).map(f32::to_bits);
+            prop_assert_eq!(fast_f32(&text).map(f32::to_bits), want, "{}", text);
+            let neg = format!("-{text}");
+            prop_assert_eq!(
+                fast_f32(&neg).map(f32::to_bits),
+                want.map(|b| b ^ 0x8000_0000),
+                "{}",
+                neg
+            );
         }
 
         #[test]

@@ -3,6 +3,9 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::ops::{ControlFlow, Range};
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc::{self, Receiver, Sender, SyncSender};
+use std::sync::Arc;
 
 use mcap::records::{Record, Statistics};
 
@@ -69,10 +72,12 @@ pub fn read_log_with(path: &Path, opts: ReadOptions) -> Result<Log, LogError> {
 ///
 /// Records are walked once, in file order ([`walk`]: chunks one at a time);
 /// each step message is decoded against the metadata in force where it
-/// stands. Step messages are copied into a batch and decoded (most of the
-/// work) on every core when the batch fills; the first problem in file order
-/// is the one reported, as a sequential read would find it. Besides the
-/// container's soundness, the log must hold together:
+/// stands. Step messages are copied into batches, and a second thread
+/// decodes each full batch while the walk goes on (the walk decodes them
+/// itself where no thread can be started); steps are kept in file order and
+/// the first problem in file order is the one reported, as a sequential
+/// read would find it. Besides the container's soundness, the log must hold
+/// together:
 ///
 /// - every message's channel is defined by a channel record before it;
 /// - steps run `0, 1, 2, …` within an episode, and a later episode starts
@@ -81,10 +86,83 @@ pub fn read_log_with(path: &Path, opts: ReadOptions) -> Result<Log, LogError> {
 ///   was read;
 /// - the decoded steps stay within [`ReadOptions::retained_limit`].
 pub fn read_log_bytes(bytes: &[u8], path: &Path, opts: ReadOptions) -> Partial {
-    let mut r = StepReader::new(path, opts);
-    let scan_error = walk(bytes, opts, &mut |offset, record| r.visit(offset, record));
-    r.flush();
-    r.finish(scan_error, bytes.len() as u64)
+    read_bytes(bytes, path, opts, true)
+}
+
+/// [`read_log_bytes`], decoding on a second thread if `threaded` (and one
+/// can be started), else in the walk.
+fn read_bytes(bytes: &[u8], path: &Path, opts: ReadOptions, threaded: bool) -> Partial {
+    let shared = Shared::default();
+    let decoder = || Decoder {
+        path,
+        opts,
+        shared: &shared,
+        steps: Vec::new(),
+        last: None,
+        error: None,
+    };
+    std::thread::scope(|scope| {
+        // One batch queued while one is decoded and one filled: the walk
+        // runs at most two batches ahead of the decoder.
+        let (to_decoder, batches) = mpsc::sync_channel::<Batch>(1);
+        let (recycle, recycled) = mpsc::channel::<Batch>();
+        let spawned = threaded.then(|| {
+            std::thread::Builder::new()
+                .name("gpo-log-decode".into())
+                .spawn_scoped(scope, move || decoder().run(&batches, &recycle))
+        });
+        let (sink, decoding) = match spawned {
+            Some(Ok(handle)) => (
+                Sink::Thread {
+                    to: to_decoder,
+                    recycled,
+                },
+                Some(handle),
+            ),
+            // No thread to be had: the walk decodes each batch itself.
+            Some(Err(_)) | None => (Sink::Inline(Box::new(decoder())), None),
+        };
+        let mut r = StepReader::new(path, opts, &shared, sink);
+        let scan_error = walk(bytes, opts, &mut |offset, record| r.visit(offset, record));
+        r.send();
+        let decoded = match std::mem::replace(&mut r.sink, Sink::Done) {
+            Sink::Inline(d) => d.done(),
+            Sink::Thread { to, .. } => {
+                // Closing the queue ends the decoder's loop.
+                drop(to);
+                match decoding.map(|h| h.join()) {
+                    Some(Ok(d)) => d,
+                    Some(Err(panic)) => std::panic::resume_unwind(panic),
+                    None => decoder().done(),
+                }
+            }
+            Sink::Done => decoder().done(),
+        };
+        r.finish(decoded, scan_error, bytes.len() as u64)
+    })
+}
+
+/// Where the walk's full batches go.
+enum Sink<'p> {
+    /// To the decoding thread; decoded batches come back to be filled again.
+    Thread {
+        to: SyncSender<Batch>,
+        recycled: Receiver<Batch>,
+    },
+    /// Decoded by the walk itself, where no thread could be started.
+    Inline(Box<Decoder<'p>>),
+    /// The walk is over.
+    Done,
+}
+
+/// What the walk and the decoder both see.
+#[derive(Default)]
+struct Shared {
+    /// Estimated bytes kept: the walk adds channels, schemas and metadata,
+    /// the decoder the steps.
+    kept: AtomicUsize,
+    /// Set by the decoder when it finds a problem: the walk stops.
+    stop: AtomicBool,
 }
 
 /// Step messages copied out of the file (or a chunk) and waiting to be decoded.
@@ -92,6 +170,16 @@ pub fn read_log_bytes(bytes: &[u8], path: &Path, opts: ReadOptions) -> Partial {
 struct Batch {
     arena: Vec<u8>,
     items: Vec<Pending>,
+    /// The metadata records the items name, in file order.
+    metas: Vec<Arc<LogMeta>>,
+}
+
+impl Batch {
+    fn clear(&mut self) {
+        self.arena.clear();
+        self.items.clear();
+        self.metas.clear();
+    }
 }
 
 struct Pending {
@@ -100,52 +188,137 @@ struct Pending {
     log_time: u64,
     /// Offset of the message's top-level record (or chunk).
     offset: u64,
-    /// Index into `StepReader::metas` of the metadata in force.
+    /// Index into [`Batch::metas`] of the metadata in force.
     meta: Option<usize>,
+}
+
+/// The decoder's result: steps in file order up to the first problem, and
+/// that problem with the metadata read before its message.
+struct Decoded {
+    steps: Vec<Step>,
+    error: Option<(LogError, Option<LogMeta>)>,
+}
+
+/// Decodes batches in the order the walk sends them.
+struct Decoder<'p> {
+    path: &'p Path,
+    opts: ReadOptions,
+    shared: &'p Shared,
+    steps: Vec<Step>,
+    /// `(episode, step)` of the last step kept.
+    last: Option<(u64, u64)>,
+    error: Option<(LogError, Option<LogMeta>)>,
+}
+
+impl Decoder<'_> {
+    fn run(mut self, batches: &Receiver<Batch>, recycle: &Sender<Batch>) -> Decoded {
+        for mut batch in batches {
+            self.take(&batch);
+            batch.clear();
+            // The walk may have finished: then nothing reuses it.
+            let _ = recycle.send(batch);
+        }
+        self.done()
+    }
+
+    /// Decodes `batch` unless a problem has been found already.
+    fn take(&mut self, batch: &Batch) {
+        if self.error.is_none() {
+            self.decode(batch);
+        }
+    }
+
+    fn done(self) -> Decoded {
+        Decoded {
+            steps: self.steps,
+            error: self.error,
+        }
+    }
+
+    /// Decodes `batch` and keeps its steps, stopping at the first that is
+    /// bad. One thread: the walk has the other core, and is the longer of
+    /// the two (a pool here would take turns with it on a two-core machine).
+    fn decode(&mut self, batch: &Batch) {
+        let decoded = batch.items.iter().map(|p| {
+            decode(
+                &batch.arena[p.bytes.clone()],
+                p.encoding,
+                p.log_time,
+                p.meta.and_then(|k| batch.metas.get(k)).map(|m| &**m),
+            )
+        });
+        self.steps.reserve(batch.items.len());
+        // What the batch's steps add to `kept`, published once at the end:
+        // one write of the shared counter a batch, not one a step.
+        let base = self.shared.kept.load(Ordering::Relaxed);
+        let mut added = 0usize;
+        for (d, item) in decoded.zip(&batch.items) {
+            let index = self.steps.len();
+            let error = match d.and_then(|s| check_order(self.last, &s).map(|()| s)) {
+                Err(r) => Some(LogError::format(self.path, format!("message[{index}]"), r)),
+                Ok(s) => {
+                    added = added.saturating_add(step_bytes(&s));
+                    if base.saturating_add(added) > self.opts.retained_limit {
+                        Some(over_limit(self.path, self.opts, item.offset))
+                    } else {
+                        self.last = Some((s.episode, s.step));
+                        self.steps.push(s);
+                        None
+                    }
+                }
+            };
+            if let Some(e) = error {
+                // The metadata read before this message, as a sequential read leaves it.
+                let meta = item.meta.and_then(|k| batch.metas.get(k));
+                self.error = Some((e, meta.map(|m| LogMeta::clone(m))));
+                self.shared.stop.store(true, Ordering::Relaxed);
+                break;
+            }
+        }
+        self.shared.kept.fetch_add(added, Ordering::Relaxed);
+    }
 }
 
 /// Bytes a kept channel, schema or metadata record costs beyond its strings.
 const KEPT_OVERHEAD: usize = 64;
 
 /// A batch is decoded once it holds this many bytes or messages.
-const BATCH_BYTES: usize = 4 << 20;
-const BATCH_MESSAGES: usize = 16_384;
+const BATCH_BYTES: usize = 1 << 20;
+const BATCH_MESSAGES: usize = 4096;
 
-/// The step reader's state through one walk.
+/// The walk's state.
 struct StepReader<'p> {
     path: &'p Path,
     opts: ReadOptions,
-    out: Partial,
+    shared: &'p Shared,
+    sink: Sink<'p>,
+    encoding: Option<Encoding>,
+    /// The walk's own problem (the decoder's, earlier in the file, wins).
+    error: Option<LogError>,
     step_channel: Option<(u16, Encoding)>,
     /// Every channel id defined so far.
     channels: BTreeSet<u16>,
     /// Schema id to encoding.
     schemas: BTreeMap<u16, String>,
     /// Every metadata record read so far; a message names the one in force.
-    metas: Vec<LogMeta>,
+    metas: Vec<Arc<LogMeta>>,
     batch: Batch,
     /// Step messages met (decoded or pending).
     step_messages: u64,
     /// Messages met on any channel.
     messages: u64,
     statistics: Option<(u64, Statistics)>,
-    /// `(episode, step)` of the last step kept.
-    last: Option<(u64, u64)>,
-    /// Estimated bytes of `out.steps`.
-    kept: usize,
 }
 
 impl<'p> StepReader<'p> {
-    fn new(path: &'p Path, opts: ReadOptions) -> Self {
+    fn new(path: &'p Path, opts: ReadOptions, shared: &'p Shared, sink: Sink<'p>) -> Self {
         StepReader {
             path,
             opts,
-            out: Partial {
-                meta: None,
-                encoding: None,
-                steps: Vec::new(),
-                error: None,
-            },
+            shared,
+            sink,
+            encoding: None,
+            error: None,
             step_channel: None,
             channels: BTreeSet::new(),
             schemas: BTreeMap::new(),
@@ -154,41 +327,43 @@ impl<'p> StepReader<'p> {
             step_messages: 0,
             messages: 0,
             statistics: None,
-            last: None,
-            kept: 0,
         }
     }
 
+    /// Counts `bytes` more kept by the walk.
+    fn keep(&self, bytes: usize) {
+        self.shared.kept.fetch_add(bytes, Ordering::Relaxed);
+    }
+
     fn fail(&mut self, field: String, reason: String) -> ControlFlow<()> {
-        // Pending messages come first in file order: their problem wins.
-        self.flush();
-        if self.out.error.is_none() {
-            self.out.error = Some(LogError::format(self.path, field, reason));
+        // Pending messages come first in file order: the decoder's problem
+        // with them, if any, wins (see `finish`).
+        if self.error.is_none() {
+            self.error = Some(LogError::format(self.path, field, reason));
         }
         ControlFlow::Break(())
     }
 
     fn visit(&mut self, offset: u64, record: Record<'_>) -> ControlFlow<()> {
+        if self.shared.stop.load(Ordering::Relaxed) {
+            return ControlFlow::Break(());
+        }
         match record {
             Record::Schema { header, .. } => {
-                self.kept = self
-                    .kept
-                    .saturating_add(KEPT_OVERHEAD + header.encoding.len());
+                self.keep(KEPT_OVERHEAD + header.encoding.len());
                 self.schemas.insert(header.id, header.encoding.clone());
             }
             Record::Channel(c) => {
-                self.kept = self.kept.saturating_add(KEPT_OVERHEAD);
+                self.keep(KEPT_OVERHEAD);
                 self.channels.insert(c.id);
                 if c.topic == TOPIC {
                     return self.step_channel(c.id, c.schema_id, &c.message_encoding);
                 }
             }
             Record::Metadata(ref m) if m.name == METADATA_NAME => {
-                self.kept = self
-                    .kept
-                    .saturating_add(KEPT_OVERHEAD + payload_len(&record));
+                self.keep(KEPT_OVERHEAD + payload_len(&record));
                 match LogMeta::from_map(&m.metadata) {
-                    Ok(meta) => self.metas.push(meta),
+                    Ok(meta) => self.metas.push(Arc::new(meta)),
                     Err((key, reason)) => return self.fail(format!("metadata.gpo.{key}"), reason),
                 }
             }
@@ -206,6 +381,7 @@ impl<'p> StepReader<'p> {
                 match self.step_channel {
                     Some((id, encoding)) if id == header.channel_id => {
                         self.step_messages += 1;
+                        let meta = self.meta_in_force();
                         let start = self.batch.arena.len();
                         self.batch.arena.extend_from_slice(&data);
                         self.batch.items.push(Pending {
@@ -213,12 +389,12 @@ impl<'p> StepReader<'p> {
                             encoding,
                             log_time: header.log_time,
                             offset,
-                            meta: self.metas.len().checked_sub(1),
+                            meta,
                         });
                         if self.batch.arena.len() >= BATCH_BYTES
                             || self.batch.items.len() >= BATCH_MESSAGES
                         {
-                            self.flush();
+                            self.send();
                         }
                     }
                     _ => {}
@@ -227,27 +403,47 @@ impl<'p> StepReader<'p> {
             Record::Statistics(s) => self.statistics = Some((offset, s)),
             _ => {}
         }
-        if self.kept > self.opts.retained_limit {
-            self.flush();
-            if self.out.error.is_none() {
-                self.out.error = Some(self.over_limit(offset));
-            }
+        if self.shared.kept.load(Ordering::Relaxed) > self.opts.retained_limit
+            && self.error.is_none()
+        {
+            self.error = Some(over_limit(self.path, self.opts, offset));
         }
-        if self.out.error.is_some() {
+        if self.error.is_some() {
             ControlFlow::Break(())
         } else {
             ControlFlow::Continue(())
         }
     }
 
-    fn over_limit(&self, offset: u64) -> LogError {
-        LogError::Limit {
-            path: self.path.to_path_buf(),
-            offset,
-            reason: format!(
-                "what the reader keeps (steps, channels, schemas, metadata) would pass its {}-byte limit (a larger --max-memory reads on)",
-                self.opts.retained_limit
-            ),
+    /// The batch's index of the last metadata record read, adding it to
+    /// the batch if it is not there yet.
+    fn meta_in_force(&mut self) -> Option<usize> {
+        let current = self.metas.last()?;
+        let metas = &mut self.batch.metas;
+        if !metas.last().is_some_and(|m| Arc::ptr_eq(m, current)) {
+            metas.push(Arc::clone(current));
+        }
+        metas.len().checked_sub(1)
+    }
+
+    /// Hands the pending batch to the decoder and starts another.
+    fn send(&mut self) {
+        if self.batch.items.is_empty() {
+            return;
+        }
+        match &mut self.sink {
+            Sink::Thread { to, recycled } => {
+                let next = recycled.try_recv().unwrap_or_default();
+                let full = std::mem::replace(&mut self.batch, next);
+                // A send fails only if the decoder panicked, which
+                // `read_bytes` passes on when it joins it.
+                let _ = to.send(full);
+            }
+            Sink::Inline(d) => {
+                d.take(&self.batch);
+                self.batch.clear();
+            }
+            Sink::Done => self.batch.clear(),
         }
     }
 
@@ -275,82 +471,43 @@ impl<'p> StepReader<'p> {
             ),
             (Ok(e), _) => {
                 self.step_channel = Some((id, e));
-                self.out.encoding = Some(e);
+                self.encoding = Some(e);
                 ControlFlow::Continue(())
             }
         }
     }
 
-    /// Decodes the pending batch on every core and keeps its steps, stopping
-    /// at the first that is bad.
-    fn flush(&mut self) {
-        use rayon::prelude::*;
-        if self.out.error.is_some() || self.batch.items.is_empty() {
-            self.batch.items.clear();
-            self.batch.arena.clear();
-            return;
+    /// The result: the decoder's steps, and the first problem in file
+    /// order (the decoder's, whose messages all come before the point where
+    /// the walk stopped, then the walk's, then the checks at the end).
+    fn finish(mut self, decoded: Decoded, scan_error: Option<ScanError>, len: u64) -> Partial {
+        let mut out = Partial {
+            meta: None,
+            encoding: self.encoding,
+            steps: decoded.steps,
+            error: None,
+        };
+        if let Some((e, meta)) = decoded.error {
+            out.meta = meta;
+            out.error = Some(e);
+            return out;
         }
-        let arena = &self.batch.arena;
-        let metas = &self.metas;
-        let decoded: Vec<Result<Step, String>> = self
-            .batch
-            .items
-            .par_iter()
-            .map(|p| {
-                decode(
-                    &arena[p.bytes.clone()],
-                    p.encoding,
-                    p.log_time,
-                    p.meta.map(|k| &metas[k]),
-                )
-            })
-            .collect();
-        let first = self.out.steps.len();
-        for (i, d) in decoded.into_iter().enumerate() {
-            let index = first + i;
-            let item = &self.batch.items[i];
-            let problem = d.and_then(|s| {
-                check_order(self.last, &s)?;
-                self.kept = self.kept.saturating_add(step_bytes(&s));
-                self.last = Some((s.episode, s.step));
-                self.out.steps.push(s);
-                Ok(())
-            });
-            let error = match problem {
-                Err(r) => Some(LogError::format(self.path, format!("message[{index}]"), r)),
-                Ok(()) if self.kept > self.opts.retained_limit => {
-                    self.out.steps.pop();
-                    Some(self.over_limit(item.offset))
-                }
-                Ok(()) => None,
-            };
-            if let Some(e) = error {
-                // The metadata read before this message, as a sequential read leaves it.
-                self.out.meta = item.meta.map(|k| self.metas[k].clone());
-                self.out.error = Some(e);
-                break;
-            }
+        out.meta = self.metas.pop().map(Arc::unwrap_or_clone);
+        if let Some(e) = self.error.take() {
+            out.error = Some(e);
+            return out;
         }
-        self.batch.items.clear();
-        self.batch.arena.clear();
-    }
-
-    fn finish(mut self, scan_error: Option<ScanError>, len: u64) -> Partial {
-        if self.out.error.is_some() {
-            return self.out;
-        }
-        self.out.meta = self.metas.pop();
         if let Some(e) = scan_error {
-            self.out.error = Some(LogError::from_scan(self.path, e, len));
-            return self.out;
+            out.error = Some(LogError::from_scan(self.path, e, len));
+            return out;
         }
-        if self.out.meta.is_none() {
-            self.out.error = Some(LogError::format(
+        if out.meta.is_none() {
+            out.error = Some(LogError::format(
                 self.path,
                 "metadata.gpo",
                 "is missing: not a gpo log",
             ));
-            return self.out;
+            return out;
         }
         if let Some((offset, st)) = &self.statistics {
             let step_count = self
@@ -378,10 +535,21 @@ impl<'p> StepReader<'p> {
                     })
             };
             if let Some((field, reason)) = problem {
-                self.out.error = Some(LogError::format(self.path, field, reason));
+                out.error = Some(LogError::format(self.path, field, reason));
             }
         }
-        self.out
+        out
+    }
+}
+
+fn over_limit(path: &Path, opts: ReadOptions, offset: u64) -> LogError {
+    LogError::Limit {
+        path: path.to_path_buf(),
+        offset,
+        reason: format!(
+            "what the reader keeps (steps, channels, schemas, metadata) would pass its {}-byte limit (a larger --max-memory reads on)",
+            opts.retained_limit
+        ),
     }
 }
 
@@ -470,6 +638,84 @@ mod tests {
             state: None,
             reward: None,
             done: None,
+        }
+    }
+
+    /// A log of `n` steps (episodes of 700) in `encoding`, uncompressed, as bytes.
+    fn log_bytes(n: u64, encoding: Encoding) -> Vec<u8> {
+        use crate::log::{ActionKind, Compression, Driving, LogWriter, Reference, WriterOptions};
+        let meta = LogMeta {
+            model_sha256: "0".repeat(64),
+            task: "cartpole-hard".into(),
+            seed: 0,
+            obs_dim: 2,
+            action_dim: 1,
+            state_dim: Some(1),
+            action: ActionKind::Continuous,
+            reference: Reference::BitExact,
+            driving: Driving::Deterministic,
+            dt: 0.02,
+            writer: "reader unit test".into(),
+            source: "synthetic".into(),
+        };
+        let path = std::env::temp_dir().join(format!(
+            "gpo-reader-{}-{encoding:?}.mcap",
+            std::process::id()
+        ));
+        let opts = WriterOptions {
+            encoding,
+            compression: Compression::None,
+            overwrite: true,
+        };
+        let mut w = LogWriter::create(&path, &meta, opts).unwrap();
+        for i in 0..n {
+            let x = i as f32 * 1e-3;
+            w.write(&Step {
+                log_time: i,
+                obs: vec![x, -x],
+                action: vec![x * 0.5],
+                state: Some(vec![x]),
+                reward: Some(1.0),
+                done: Some(i % 700 == 699),
+                ..st(i / 700, i % 700)
+            })
+            .unwrap();
+        }
+        w.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        bytes
+    }
+
+    /// The reader with and without its decoding thread gives the same
+    /// steps, metadata and problem, whole and cut anywhere (the cuts land
+    /// in every batch, so the thread is behind the walk by varying amounts).
+    #[test]
+    fn the_decoding_thread_changes_nothing_but_speed() {
+        for encoding in [Encoding::Json, Encoding::Binary] {
+            let bytes = log_bytes(10_000, encoding);
+            let path = Path::new("cut.mcap");
+            let opts = ReadOptions::default();
+            let mut cuts: Vec<usize> = (1..40).map(|k| bytes.len() * k / 40).collect();
+            cuts.push(bytes.len());
+            for cut in cuts {
+                let a = read_bytes(&bytes[..cut], path, opts, true);
+                let b = read_bytes(&bytes[..cut], path, opts, false);
+                assert_eq!(a.steps, b.steps, "{encoding:?} cut at {cut}");
+                assert_eq!(a.meta, b.meta, "{encoding:?} cut at {cut}");
+                assert_eq!(a.encoding, b.encoding, "{encoding:?} cut at {cut}");
+                assert_eq!(
+                    a.error.as_ref().map(ToString::to_string),
+                    b.error.as_ref().map(ToString::to_string),
+                    "{encoding:?} cut at {cut}"
+                );
+                if cut == bytes.len() {
+                    assert!(a.error.is_none(), "{:?}", a.error);
+                    assert_eq!(a.steps.len(), 10_000);
+                } else {
+                    assert!(a.error.is_some(), "cut at {cut} read as whole");
+                }
+            }
         }
     }
 
