@@ -10,6 +10,7 @@ use gpo_export::model::Model;
 use gpo_verify::bounds::certificate::Certificate;
 use gpo_verify::bounds::decimal::{exact, exact_nested};
 use gpo_verify::bounds::query::{self, Answer};
+use gpo_verify::bounds::robust::{self, RobustStatus};
 use gpo_verify::bounds::{certify, spec, vnnlib, Status};
 use gpo_verify::log::ros2::{read_ros2, JointField, Selection};
 use gpo_verify::log::{read_log_with, LogError, ReadOptions, Reference};
@@ -267,6 +268,7 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
                     options: gpo_verify::bounds::Options::default(),
                     properties: vec![],
                     queries: vec![vnnlib::load(v, &model)?],
+                    robustness: vec![],
                     units: units.or(Some(vnnlib::Units::Raw)),
                 },
                 v,
@@ -369,20 +371,58 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
             ),
             Answer::Unknown { reason } => say!("  unknown: {reason}"),
         }
-        if r.bab.branches > 0 {
-            say!(
-                "  branch and bound: {} branches, {} proved, {} open, depth {}",
-                r.bab.branches,
-                r.bab.certified,
-                r.bab.open,
-                r.bab.depth
-            );
-        }
+        say_bab(&r.bab)?;
         if let (Some(path), Some(_)) = (&args.result, &args.vnnlib) {
             Report::write(path, &vnnlib::result_text(&r.answer))
                 .with_context(|| format!("{}: writing the result", path.display()))?;
         }
         query_results.push(r);
+    }
+    let mut robust_results = Vec::new();
+    for p in &spec.robustness {
+        let r = robust::check(&model, p, &spec.options)
+            .with_context(|| format!("{}: cannot certify {:?}", args.model.display(), p.name))?;
+        let short = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.6}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        say!(
+            "{}: a sensor error of at most δ = [{}] moves each action by at most η = [{}]",
+            p.name,
+            short(&p.delta),
+            short(&p.eta)
+        );
+        say!(
+            "  proved over the whole box [{}]; largest change found [{}]",
+            short(&r.whole_box),
+            short(&r.found)
+        );
+        say_bab(&r.bab)?;
+        match &r.status {
+            RobustStatus::Certified => say!(
+                "  CERTIFIED: every action moves by at most [{}] ({:.2} s)",
+                short(&r.bound),
+                r.seconds
+            ),
+            RobustStatus::Violated { witness: w } => say!(
+                "  VIOLATED: obs {:?} read as {:?} moves action {} from {} to {} ({:.2} s)",
+                exact(&w.obs),
+                exact(&w.reading),
+                w.action,
+                w.values[0],
+                w.values[1],
+                r.seconds
+            ),
+            RobustStatus::Unknown { reason } => say!("  UNKNOWN: {reason}"),
+        }
+        if !p.required && !r.certified() {
+            say!(
+                "  (a finding: this property has required = false, so it does not fail the check)"
+            );
+        }
+        robust_results.push(r);
     }
     let mut cert = Certificate::new(
         model.sha256()?,
@@ -393,11 +433,12 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
         start.elapsed().as_secs_f64(),
     );
     cert.set_queries(query_results);
+    cert.set_robustness(robust_results);
     if let Some(p) = &args.json {
         Report::write(p, &cert.to_json())
             .with_context(|| format!("{}: writing the certificate", p.display()))?;
     }
-    let n = cert.properties.len() + cert.queries.len();
+    let n = cert.properties.len() + cert.queries.len() + cert.robustness.len();
     let ok = cert
         .properties
         .iter()
@@ -407,7 +448,8 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
             .queries
             .iter()
             .filter(|q| matches!(q.answer, Answer::Unsat { .. }))
-            .count();
+            .count()
+        + cert.robustness.iter().filter(|r| r.certified()).count();
     say!("{ok} of {n} properties certified");
     Ok(if cert.all_certified {
         ExitCode::SUCCESS
@@ -416,6 +458,20 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
     } else {
         ExitCode::from(UNKNOWN_EXIT)
     })
+}
+
+/// The branch-and-bound line of a query or robustness property, if it branched.
+fn say_bab(b: &gpo_verify::bounds::BabStats) -> Result<()> {
+    if b.branches > 0 {
+        say!(
+            "  branch and bound: {} branches, {} proved, {} open, depth {}",
+            b.branches,
+            b.certified,
+            b.open,
+            b.depth
+        );
+    }
+    Ok(())
 }
 
 /// `--units`.

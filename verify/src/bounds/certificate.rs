@@ -3,6 +3,7 @@
 use serde::Serialize;
 
 use super::query::{Answer, QueryResult};
+use super::robust::{RobustResult, RobustStatus};
 use super::{Options, PropertyResult, Status};
 
 /// The document `gpo verify bounds --json` writes.
@@ -25,6 +26,9 @@ pub struct Certificate {
     /// Output properties and queries, in spec order (absent when none).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub queries: Vec<QueryResult>,
+    /// Sensor-noise robustness properties, in spec order (absent when none).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub robustness: Vec<RobustResult>,
     /// Every required property certified (every query `unsat`); findings
     /// (`required = false`) do not count.
     pub all_certified: bool,
@@ -55,6 +59,7 @@ impl Certificate {
             options,
             properties,
             queries: Vec::new(),
+            robustness: Vec::new(),
             all_certified: all,
             seconds,
         }
@@ -68,6 +73,16 @@ impl Certificate {
         self.queries = queries;
     }
 
+    /// Adds the robustness properties' results (findings, `required =
+    /// false`, do not count).
+    pub fn set_robustness(&mut self, robustness: Vec<RobustResult>) {
+        self.all_certified &= robustness
+            .iter()
+            .filter(|r| r.property.required)
+            .all(RobustResult::certified);
+        self.robustness = robustness;
+    }
+
     /// Whether a required property or a query was refuted by a confirmed
     /// counterexample (as opposed to left unknown when the budget ran out).
     pub fn any_violated(&self) -> bool {
@@ -78,6 +93,10 @@ impl Certificate {
                 .queries
                 .iter()
                 .any(|q| matches!(q.answer, Answer::Sat { .. }))
+            || self
+                .robustness
+                .iter()
+                .any(|r| r.property.required && matches!(r.status, RobustStatus::Violated { .. }))
     }
 
     /// Pretty JSON.

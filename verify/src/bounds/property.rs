@@ -63,6 +63,24 @@ pub enum PropertyError {
         /// The value.
         value: f64,
     },
+    /// A value that must be non-negative (and finite) is not.
+    #[error("property {property:?}: {field} is {value}, expected a finite number ≥ 0")]
+    Negative {
+        /// The property's name.
+        property: String,
+        /// The field and entry, e.g. `robustness.delta[1]`.
+        field: String,
+        /// The value.
+        value: f64,
+    },
+    /// The property cannot be posed on this kind of model.
+    #[error("property {property:?}: {reason}")]
+    Unsupported {
+        /// The property's name.
+        property: String,
+        /// Why.
+        reason: String,
+    },
     /// An interval is empty.
     #[error("property {property:?}: {field} is empty ({low} > {high})")]
     Empty {
@@ -117,7 +135,7 @@ impl Property {
 /// Checks an observation box (fields named `{prefix}obs_low`, …): one
 /// finite, non-empty side per observation, or per window slot of a history
 /// model.
-fn check_box(
+pub(crate) fn check_box(
     name: &str,
     obs_low: &[f64],
     obs_high: &[f64],

@@ -29,6 +29,12 @@
 //! linear = [{ c = [1.0, -0.5], d = 0.8 }]   # every c·y ≤ d must hold (y: the action)
 //! box_from_log = "run.mcap"
 //!
+//! [[property]]                   # sensor noise: every reading within δ of an
+//! name = "noise"                 # observation in the box moves each action
+//! robustness = { delta = [0.01, 0.005], eta = [0.05] }   # by at most η
+//! obs_low = [-2.4, -0.3]
+//! obs_high = [2.4, 0.3]
+//!
 //! [[property]]                   # discrete controllers
 //! name = "keeps pushing left"
 //! argmax = 0                     # the chosen action stays 0 (y: the logits)
@@ -51,6 +57,7 @@ use gpo_export::model::{ActionHead, Model};
 use serde::Deserialize;
 
 use super::query::{output_dim, Case, Ineq, Query};
+use super::robust::{self, Robustness};
 use super::vnnlib::Units;
 use super::{Options, Property};
 use crate::log::read_log;
@@ -90,6 +97,14 @@ struct RawProperty {
     box_from_log: Option<PathBuf>,
     margin: Option<f64>,
     required: Option<bool>,
+    robustness: Option<RawRobustness>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRobustness {
+    delta: Vec<f64>,
+    eta: Vec<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -143,6 +158,8 @@ pub struct Spec {
     pub properties: Vec<Property>,
     /// Output properties (`linear`, `argmax`) and `[[query]]` tables.
     pub queries: Vec<Query>,
+    /// Sensor-noise robustness properties (`robustness = { delta, eta }`).
+    pub robustness: Vec<Robustness>,
     /// `units = "normalised"`: every box and output is in the benchmark's
     /// normalised units, posed on the model without its recorded
     /// normalisation ([`super::vnnlib::model_in_units`]); absent or
@@ -216,6 +233,7 @@ pub fn parse(text: &str, path: &Path, model: &Model) -> Result<Spec, SpecError> 
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut properties = Vec::new();
     let mut queries = Vec::new();
+    let mut robustness = Vec::new();
     for (i, p) in raw.property.into_iter().enumerate() {
         let f = |x: &str| format!("property[{i}].{x}");
         let (obs_low, obs_high) = resolve_box(
@@ -228,6 +246,26 @@ pub fn parse(text: &str, path: &Path, model: &Model) -> Result<Spec, SpecError> 
             p.box_from_log.as_deref(),
             p.margin,
         )?;
+        if let Some(rb) = p.robustness {
+            if p.action.is_some() || p.limits.is_some() || p.linear.is_some() || p.argmax.is_some()
+            {
+                return Err(err(
+                    &f("robustness"),
+                    "give exactly one of: action + limits, linear, argmax, robustness".into(),
+                ));
+            }
+            let r = Robustness {
+                name: p.name.unwrap_or_else(|| format!("robustness property {i}")),
+                obs_low,
+                obs_high,
+                delta: rb.delta,
+                eta: rb.eta,
+                required: p.required.unwrap_or(true),
+            };
+            robust::check_property(&r, model).map_err(|e| err(&f("robustness"), e.to_string()))?;
+            robustness.push(r);
+            continue;
+        }
         match (p.action, p.limits, p.linear, p.argmax) {
             (Some(action), Some([lo, hi]), None, None) => {
                 if discrete {
@@ -320,7 +358,7 @@ pub fn parse(text: &str, path: &Path, model: &Model) -> Result<Spec, SpecError> 
             _ => {
                 return Err(err(
                     &f("action"),
-                    "give exactly one of: action + limits, linear, argmax".into(),
+                    "give exactly one of: action + limits, linear, argmax, robustness".into(),
                 ));
             }
         }
@@ -392,6 +430,7 @@ pub fn parse(text: &str, path: &Path, model: &Model) -> Result<Spec, SpecError> 
         options,
         properties,
         queries,
+        robustness,
         units,
     })
 }
