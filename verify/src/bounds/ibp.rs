@@ -77,12 +77,16 @@ pub fn affine_rounding(w: &DMatrix<f64>, b: &[f64], input: &Bounds) -> Vec<f64> 
         .zip(&input.hi)
         .map(|(l, h)| l.abs().max(h.abs()))
         .collect();
-    (0..w.nrows())
-        .map(|o| {
-            let mut s = b[o].abs();
-            for (i, mi) in m.iter().enumerate() {
-                s += w[(o, i)].abs() * mi;
-            }
+    // Column by column (nalgebra is column-major), each output still summed
+    // in input order.
+    let mut s: Vec<f64> = b.iter().map(|v| v.abs()).collect();
+    for (i, mi) in m.iter().enumerate() {
+        for (so, wo) in s.iter_mut().zip(w.column(i).iter()) {
+            *so += wo.abs() * mi;
+        }
+    }
+    s.into_iter()
+        .map(|s| {
             // s to nearest, then up by its own error bound.
             let s = round::add_up(s, round::sum_error(n + 1, s));
             if s.is_nan() || round::mul_up(s, 1.0 + 2.0 * g) >= f64::from(f32::MAX) {
@@ -100,20 +104,23 @@ pub fn affine(w: &DMatrix<f64>, b: &[f64], input: &Bounds) -> Bounds {
     let n = w.ncols();
     let delta = affine_rounding(w, b, input);
     let (mut lo, mut hi) = (b.to_vec(), b.to_vec());
-    for o in 0..w.nrows() {
-        let mut mag = b[o].abs();
-        for i in 0..n {
-            let c = w[(o, i)];
-            let (a, z) = if c >= 0.0 {
-                (c * input.lo[i], c * input.hi[i])
+    let mut mag: Vec<f64> = b.iter().map(|v| v.abs()).collect();
+    // Column by column, each output still summed in input order.
+    for i in 0..n {
+        let (xl, xh) = (input.lo[i], input.hi[i]);
+        for (o, c) in w.column(i).iter().enumerate() {
+            let (a, z) = if *c >= 0.0 {
+                (c * xl, c * xh)
             } else {
-                (c * input.hi[i], c * input.lo[i])
+                (c * xh, c * xl)
             };
             lo[o] += a;
             hi[o] += z;
-            mag += a.abs().max(z.abs());
+            mag[o] += a.abs().max(z.abs());
         }
-        let e = round::add_up(delta[o], round::sum_error(n + 1, mag));
+    }
+    for o in 0..w.nrows() {
+        let e = round::add_up(delta[o], round::sum_error(n + 1, mag[o]));
         lo[o] = round::add_dn(lo[o], -e);
         hi[o] = round::add_up(hi[o], e);
     }

@@ -208,7 +208,12 @@ pub fn relax_net<'n>(
             Segment::Ops(ops) => {
                 let ib = ibp::propagate(ops, &cur_ibp);
                 let out_ibp = ib.last().cloned().unwrap_or_else(|| cur_ibp.clone());
-                let ib_from_cur = ibp::propagate(ops, &cur);
+                // The same box (no linear bounds before, or a first segment): the same pass.
+                let ib_from_cur = if cur == cur_ibp {
+                    ib
+                } else {
+                    ibp::propagate(ops, &cur)
+                };
                 let cr = (opts.crown || opts.lp || opts.alpha).then(|| {
                     if opts.lp_tighten {
                         crown::crown_with(

@@ -195,9 +195,14 @@ pub fn range(f: Act, l: f64, u: f64) -> (f64, f64) {
         Act::Silu => false,
         Act::Relu | Act::Tanh | Act::Sigmoid | Act::Clip(_) => true,
     };
-    let (lo, hi) = if monotone {
+    // SiLU falls to its minimum at x* = −1.27846454… and rises after it:
+    // an interval on one side is a monotone piece, read at its ends.
+    const SILU_MIN_AT: f64 = -1.278_464_542_761_074;
+    let silu_side = f == Act::Silu && (u < SILU_MIN_AT - 1e-9 || l > SILU_MIN_AT + 1e-9);
+    let (lo, hi) = if monotone || silu_side {
         let e = eval_slack(f, 0.0, l.abs().max(u.abs()));
-        (f.f(l) - e, f.f(u) + e)
+        let (a, b) = (f.f(l), f.f(u));
+        (a.min(b) - e, a.max(b) + e)
     } else {
         extrema(f, 0.0, l, u)
     };
