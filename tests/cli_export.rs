@@ -312,6 +312,8 @@ fn export_quantize_int8_writes_the_integer_crate_and_refuses_bad_calibration() {
         "int8",
         "--calibrate-box",
         "-4:4",
+        "--epsilon-budget",
+        "0.5",
     ]);
     assert_eq!(code, 0, "{err}");
     assert!(
@@ -322,6 +324,12 @@ fn export_quantize_int8_writes_the_integer_crate_and_refuses_bad_calibration() {
         stdout.contains("largest |int8 action - float action|"),
         "{stdout}"
     );
+    // The certified bound over the calibration box, at least what was measured.
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("certified over the calibration box"))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    assert!(line.contains("the budget ended first"), "{line}");
     for f in ["Cargo.toml", "src/lib.rs", "src/weights.rs", "qmodel.json"] {
         assert!(out.join(f).is_file(), "{f}");
     }

@@ -125,3 +125,100 @@ fn robustness_is_certified_refuted_and_checked() {
         assert!(cert.is_none());
     }
 }
+
+/// `--quantized`: the int8 controller `gpo export --quantize int8` made from
+/// the fixture is within a generous ε (certified, with the bound and the
+/// largest difference found), not within ε = 0 (a re-run observation), and
+/// a box past its calibrated range, a missing --quantized or a wrong ε
+/// length are named, exit 2.
+#[test]
+fn int8_against_float_is_certified_refuted_and_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let q = d.join("int8");
+    let (code, out, err) = gpo(&[
+        "export",
+        "--model",
+        model_path().to_str().unwrap(),
+        "--out",
+        q.to_str().unwrap(),
+        "--quantize",
+        "int8",
+        "--calibrate-box",
+        "-0.5:0.5",
+        "--epsilon-budget",
+        "1",
+    ]);
+    assert!(out.contains("certified over the calibration box"), "{out}");
+    assert_eq!(code, 0, "{out}{err}");
+    let qmodel = q.join("qmodel.json");
+    let run = |spec_body: &str, quantized: bool| {
+        let spec = d.join("q.toml");
+        std::fs::write(&spec, spec_body).unwrap();
+        let json = d.join("q.json");
+        let _ = std::fs::remove_file(&json);
+        let mut argv = vec![
+            "verify".to_string(),
+            "bounds".into(),
+            "--model".into(),
+            model_path().to_str().unwrap().into(),
+            "--spec".into(),
+            spec.to_str().unwrap().into(),
+            "--json".into(),
+            json.to_str().unwrap().into(),
+        ];
+        if quantized {
+            argv.extend(["--quantized".into(), qmodel.to_str().unwrap().into()]);
+        }
+        let refs: Vec<&str> = argv.iter().map(String::as_str).collect();
+        let (code, out, err) = gpo(&refs);
+        let cert: Option<Value> = std::fs::read_to_string(&json)
+            .ok()
+            .map(|t| serde_json::from_str(&t).unwrap());
+        (code, out, err, cert)
+    };
+    let prop = |eps: &str, half: f64| {
+        format!("[options]\ntime_limit_s = 20.0\nmax_branches = 1000000\n[[property]]\nname = \"int8\"\nepsilon = {eps}\nobs_low = [-{half}, -{half}]\nobs_high = [{half}, {half}]\n")
+    };
+
+    let (code, out, err, cert) = run(&prop("[0.01]", 0.25), true);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("CERTIFIED"), "{out}");
+    let r = &cert.as_ref().unwrap()["quantization"][0];
+    let (bound, found) = (
+        r["bounds"]["epsilon"][0].as_f64().unwrap(),
+        r["bounds"]["found"][0].as_f64().unwrap(),
+    );
+    assert!(found > 0.0 && found <= bound && bound <= 0.01, "{r}");
+    assert_eq!(cert.unwrap()["quantized"][0], qmodel.to_str().unwrap());
+
+    let (code, out, err, cert) = run(&prop("[0.0]", 0.25), true);
+    assert_eq!(code, 1, "{out}{err}");
+    let v = &cert.unwrap()["quantization"][0]["status"];
+    assert_eq!(v["status"], "violated", "{v}");
+    assert_ne!(v["values"][0], v["values"][1], "{v}");
+
+    for (body, quantized, says) in [
+        (prop("[0.01]", 0.75), true, "calibrated input range"),
+        (
+            prop("[0.01]", 0.25),
+            false,
+            "give the int8 controller with --quantized",
+        ),
+        (
+            prop("[0.01, 0.01]", 0.25),
+            true,
+            "property[0].epsilon: has 2 entries",
+        ),
+        (
+            prop("[-0.01]", 0.25),
+            true,
+            "property[0].epsilon[0]: is -0.01",
+        ),
+    ] {
+        let (code, out, err, cert) = run(&body, quantized);
+        assert_eq!(code, 2, "{says}: {out}{err}");
+        assert!(err.contains(says), "{says}: {err}");
+        assert!(cert.is_none());
+    }
+}

@@ -9,6 +9,7 @@ use clap::{Args, ValueEnum};
 use gpo_export::codegen::{self, CodegenOptions, RuntimeDep};
 use gpo_export::freeze;
 use gpo_export::model::Model;
+use gpo_export::qmodel::QModel;
 
 /// Arguments of `gpo export`.
 #[derive(Debug, Args)]
@@ -61,6 +62,15 @@ pub struct ExportArgs {
         allow_hyphen_values = true
     )]
     calibrate_box: Option<String>,
+    /// With --quantize: seconds to spend certifying how far the int8 actions can be from the
+    /// float ones over the calibration box (0: skip; any budget gives a sound bound).
+    #[arg(
+        long,
+        value_name = "SECS",
+        default_value_t = 10.0,
+        requires = "quantize"
+    )]
+    epsilon_budget: f64,
 }
 
 /// What `--quantize` makes.
@@ -201,8 +211,63 @@ fn run_quantized(
             "on the {} calibration observations the largest |int8 action - float action| is {worst:e} (measured, not certified)",
             obs.len()
         );
+        certify_epsilon(args, model, &q, &obs)?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Prints the certified bound on `|int8 action − float action|` over the
+/// calibration observations' box, within `--epsilon-budget`.
+fn certify_epsilon(args: &ExportArgs, model: &Model, q: &QModel, obs: &[Vec<f32>]) -> Result<()> {
+    let budget = args.epsilon_budget;
+    anyhow::ensure!(
+        budget.is_finite() && budget >= 0.0,
+        "--epsilon-budget is {budget}: expected seconds ≥ 0"
+    );
+    if budget == 0.0 {
+        return Ok(());
+    }
+    let n = model.obs_dim;
+    let mut low = vec![f64::INFINITY; n];
+    let mut high = vec![f64::NEG_INFINITY; n];
+    for o in obs {
+        for (i, v) in o.iter().enumerate().take(n) {
+            low[i] = low[i].min(f64::from(*v));
+            high[i] = high[i].max(f64::from(*v));
+        }
+    }
+    let opts = gpo_verify::bounds::Options {
+        time_limit_s: budget,
+        max_branches: usize::MAX,
+        ..gpo_verify::bounds::Options::default()
+    };
+    let e = gpo_verify::bounds::quant::epsilon(
+        model,
+        q,
+        &low,
+        &high,
+        &gpo_verify::bounds::quant::Goal::Ratio(2.0),
+        &opts,
+    )?;
+    let short = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.3e}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    say!(
+        "certified over the calibration box: |int8 action - float action| <= [{}] per action (largest found [{}]; {} regions, {:.1} s{})",
+        short(&e.epsilon),
+        short(&e.found),
+        e.regions,
+        e.seconds,
+        if e.reached_target {
+            ", within 2x of the largest found"
+        } else {
+            ", the budget ended first: a larger --epsilon-budget tightens it"
+        }
+    );
+    Ok(())
 }
 
 pub(crate) fn absolute(p: &Path) -> Result<PathBuf> {

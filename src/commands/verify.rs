@@ -7,8 +7,10 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 
 use gpo_export::model::Model;
+use gpo_export::qmodel::QModel;
 use gpo_verify::bounds::certificate::Certificate;
 use gpo_verify::bounds::decimal::{exact, exact_nested};
+use gpo_verify::bounds::quant::{self, QuantStatus};
 use gpo_verify::bounds::query::{self, Answer};
 use gpo_verify::bounds::robust::{self, RobustStatus};
 use gpo_verify::bounds::{certify, spec, vnnlib, Status};
@@ -58,6 +60,10 @@ pub struct BoundsArgs {
     /// Methods to run, overriding the spec's `options.methods` (any of ibp, crown, alpha-crown, lp, lp-tighten, bab, attack).
     #[arg(long, value_name = "LIST", value_delimiter = ',')]
     methods: Option<Vec<String>>,
+    /// The int8 controller (`qmodel.json`, from `gpo export --quantize int8`) that the spec's
+    /// `epsilon` properties compare with the float --model.
+    #[arg(long, value_name = "FILE")]
+    quantized: Option<PathBuf>,
     /// Also write the certificate as JSON.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
@@ -269,6 +275,7 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
                     properties: vec![],
                     queries: vec![vnnlib::load(v, &model)?],
                     robustness: vec![],
+                    quantization: vec![],
                     units: units.or(Some(vnnlib::Units::Raw)),
                 },
                 v,
@@ -424,6 +431,62 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
         }
         robust_results.push(r);
     }
+    let quantized = match (&args.quantized, spec.quantization.is_empty()) {
+        (Some(path), false) => Some((path, QModel::load(path)?)),
+        (Some(path), true) => bail!(
+            "--quantized {}: the spec has no epsilon property to check it against",
+            path.display()
+        ),
+        (None, false) => bail!(
+            "{}: the spec has epsilon properties: give the int8 controller with --quantized qmodel.json",
+            spec_path.display()
+        ),
+        (None, true) => None,
+    };
+    let mut quant_results = Vec::new();
+    if let Some((qpath, q)) = &quantized {
+        for p in &spec.quantization {
+            let r = quant::check(&model, q, p, &spec.options).with_context(|| {
+                format!(
+                    "{} against {}: cannot certify {:?}",
+                    args.model.display(),
+                    qpath.display(),
+                    p.name
+                )
+            })?;
+            let short = |v: &[f64]| {
+                v.iter()
+                    .map(|x| format!("{x:.6}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            let b = &r.bounds;
+            say!(
+                "{}: the int8 controller's actions within ε = [{}] of the float model's",
+                p.name,
+                short(&p.epsilon)
+            );
+            say!(
+                "  bound [{}]; largest difference found [{}] ({} regions, {} cells)",
+                short(&b.epsilon),
+                short(&b.found),
+                b.regions,
+                b.cells
+            );
+            match &r.status {
+                QuantStatus::Certified => say!("  CERTIFIED ({:.2} s)", b.seconds),
+                QuantStatus::Violated { obs, action, values } => say!(
+                    "  VIOLATED: obs {:?} gives action {action} = {} (float) and {} (int8) ({:.2} s)",
+                    exact(obs),
+                    values[0],
+                    values[1],
+                    b.seconds
+                ),
+                QuantStatus::Unknown { reason } => say!("  UNKNOWN: {reason}"),
+            }
+            quant_results.push(r);
+        }
+    }
     let mut cert = Certificate::new(
         model.sha256()?,
         args.model.display().to_string(),
@@ -434,11 +497,22 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
     );
     cert.set_queries(query_results);
     cert.set_robustness(robust_results);
+    let quantized_id = match &quantized {
+        Some((path, q)) => Some([
+            path.display().to_string(),
+            gpo_export::document::sha256_hex(&q.to_bytes()?),
+        ]),
+        None => None,
+    };
+    cert.set_quantization(quantized_id, quant_results);
     if let Some(p) = &args.json {
         Report::write(p, &cert.to_json())
             .with_context(|| format!("{}: writing the certificate", p.display()))?;
     }
-    let n = cert.properties.len() + cert.queries.len() + cert.robustness.len();
+    let n = cert.properties.len()
+        + cert.queries.len()
+        + cert.robustness.len()
+        + cert.quantization.len();
     let ok = cert
         .properties
         .iter()
@@ -449,7 +523,8 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
             .iter()
             .filter(|q| matches!(q.answer, Answer::Unsat { .. }))
             .count()
-        + cert.robustness.iter().filter(|r| r.certified()).count();
+        + cert.robustness.iter().filter(|r| r.certified()).count()
+        + cert.quantization.iter().filter(|r| r.certified()).count();
     say!("{ok} of {n} properties certified");
     Ok(if cert.all_certified {
         ExitCode::SUCCESS

@@ -67,3 +67,44 @@ fn robustness_of_the_fixture_controllers() {
         }
     }
 }
+
+/// The certified int8-vs-float ε on the fixture controllers, against the
+/// largest difference measured.
+#[test]
+fn int8_epsilon_of_the_fixture_controllers() {
+    use gpo_export::qmodel::QModel;
+    use gpo_verify::bounds::quant::{epsilon, Goal};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let cartpole = fixture("fixtures/logs/cartpole-hard/model.json");
+    let (lo, hi) = (vec![-0.5f32; 2], vec![0.5f32; 2]);
+    let obs = gpo_export::quantize::box_observations(&lo, &hi, 4000, 0);
+    let q_cartpole = gpo_export::quantize::quantize(&cartpole, &obs, "test box").unwrap();
+    let golden = fixture("fixtures/golden/mlp/model.json");
+    let q_golden = QModel::load(&root.join("fixtures/golden/mlp-int8/qmodel.json")).unwrap();
+    for (name, m, q, half) in [
+        ("cartpole-hard", &cartpole, &q_cartpole, 0.5),
+        ("golden mlp", &golden, &q_golden, 1.0),
+    ] {
+        let low = vec![-half; m.obs_dim];
+        let high = vec![half; m.obs_dim];
+        // The budget of the figures in the README is 10 s (`GPO_EPS_BUDGET=10`);
+        // the test's default keeps CI short, and any budget gives a sound ε.
+        let budget = std::env::var("GPO_EPS_BUDGET")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(2.0);
+        let opts = Options {
+            time_limit_s: budget,
+            max_branches: 10_000_000,
+            ..Options::default()
+        };
+        let e = epsilon(m, q, &low, &high, &Goal::Ratio(2.0), &opts).unwrap();
+        println!(
+            "{name}: ε {:?}, found {:?}, {} regions, {} cells, {} open, target reached {}, {:.2} s",
+            e.epsilon, e.found, e.regions, e.cells, e.open, e.reached_target, e.seconds
+        );
+        for (eps, f) in e.epsilon.iter().zip(&e.found) {
+            assert!(f <= eps, "{name}: found {f} above ε {eps}");
+        }
+    }
+}

@@ -2,6 +2,7 @@
 
 use serde::Serialize;
 
+use super::quant::{QuantResult, QuantStatus};
 use super::query::{Answer, QueryResult};
 use super::robust::{RobustResult, RobustStatus};
 use super::{Options, PropertyResult, Status};
@@ -29,6 +30,12 @@ pub struct Certificate {
     /// Sensor-noise robustness properties, in spec order (absent when none).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub robustness: Vec<RobustResult>,
+    /// The quantised model the `epsilon` properties were checked against (its file and sha256).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quantized: Option<[String; 2]>,
+    /// int8-versus-float properties, in spec order (absent when none).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub quantization: Vec<QuantResult>,
     /// Every required property certified (every query `unsat`); findings
     /// (`required = false`) do not count.
     pub all_certified: bool,
@@ -60,6 +67,8 @@ impl Certificate {
             properties,
             queries: Vec::new(),
             robustness: Vec::new(),
+            quantized: None,
+            quantization: Vec::new(),
             all_certified: all,
             seconds,
         }
@@ -83,6 +92,17 @@ impl Certificate {
         self.robustness = robustness;
     }
 
+    /// Adds the `epsilon` properties' results and the quantised model they
+    /// were checked against (`[file, sha256]`).
+    pub fn set_quantization(&mut self, quantized: Option<[String; 2]>, results: Vec<QuantResult>) {
+        self.all_certified &= results
+            .iter()
+            .filter(|r| r.property.required)
+            .all(QuantResult::certified);
+        self.quantized = quantized;
+        self.quantization = results;
+    }
+
     /// Whether a required property or a query was refuted by a confirmed
     /// counterexample (as opposed to left unknown when the budget ran out).
     pub fn any_violated(&self) -> bool {
@@ -97,6 +117,10 @@ impl Certificate {
                 .robustness
                 .iter()
                 .any(|r| r.property.required && matches!(r.status, RobustStatus::Violated { .. }))
+            || self
+                .quantization
+                .iter()
+                .any(|r| r.property.required && matches!(r.status, QuantStatus::Violated { .. }))
     }
 
     /// Pretty JSON.

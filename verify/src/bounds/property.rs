@@ -73,6 +73,22 @@ pub enum PropertyError {
         /// The value.
         value: f64,
     },
+    /// A box side reaches outside the range a model can stand for.
+    #[error("property {property:?}: {field} is [{low}, {high}], outside the quantised model's calibrated input range [{range_low}, {range_high}] (int8 inputs saturate there; calibrate on a box that contains it)")]
+    Outside {
+        /// The property's name.
+        property: String,
+        /// `obs box [i]`.
+        field: String,
+        /// The box side.
+        low: f64,
+        /// The box side.
+        high: f64,
+        /// Where the range starts.
+        range_low: f64,
+        /// Where it ends.
+        range_high: f64,
+    },
     /// The property cannot be posed on this kind of model.
     #[error("property {property:?}: {reason}")]
     Unsupported {

@@ -192,8 +192,11 @@ pub fn bound(net: &Net, region: &Bounds, delta: &[f64], opts: &Options) -> Vec<f
         let Segment::Ops(ops) = seg else {
             return vec![f64::NAN; net.head.input_dim()];
         };
-        let b1 = boxes(ops, &one);
         let b2 = boxes(ops, &two);
+        // A point is inside the widened box: its copy's boxes may be taken
+        // from there (every bound used grows with its box), one pass saved.
+        let point = one.lo == one.hi;
+        let b1 = if point { b2.clone() } else { boxes(ops, &one) };
         d = diff::propagate(ops, d, delta, &b1, &b2);
         one = b1.last().cloned().unwrap_or(one);
         two = b2.last().cloned().unwrap_or(two);

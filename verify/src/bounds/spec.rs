@@ -35,6 +35,12 @@
 //! obs_low = [-2.4, -0.3]
 //! obs_high = [2.4, 0.3]
 //!
+//! [[property]]                   # with `gpo verify bounds --quantized qmodel.json`:
+//! name = "int8 error"            # the int8 controller's actions stay within
+//! epsilon = [0.02]               # ε of this (float) model's, per action
+//! obs_low = [-2.4, -0.3]
+//! obs_high = [2.4, 0.3]
+//!
 //! [[property]]                   # discrete controllers
 //! name = "keeps pushing left"
 //! argmax = 0                     # the chosen action stays 0 (y: the logits)
@@ -56,6 +62,7 @@ use std::path::{Path, PathBuf};
 use gpo_export::model::{ActionHead, Model};
 use serde::Deserialize;
 
+use super::quant::QuantProperty;
 use super::query::{output_dim, Case, Ineq, Query};
 use super::robust::{self, Robustness};
 use super::vnnlib::Units;
@@ -98,6 +105,7 @@ struct RawProperty {
     margin: Option<f64>,
     required: Option<bool>,
     robustness: Option<RawRobustness>,
+    epsilon: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -160,6 +168,9 @@ pub struct Spec {
     pub queries: Vec<Query>,
     /// Sensor-noise robustness properties (`robustness = { delta, eta }`).
     pub robustness: Vec<Robustness>,
+    /// int8-versus-float properties (`epsilon = [...]`), checked against
+    /// the quantised model `gpo verify bounds --quantized` names.
+    pub quantization: Vec<QuantProperty>,
     /// `units = "normalised"`: every box and output is in the benchmark's
     /// normalised units, posed on the model without its recorded
     /// normalisation ([`super::vnnlib::model_in_units`]); absent or
@@ -234,6 +245,7 @@ pub fn parse(text: &str, path: &Path, model: &Model) -> Result<Spec, SpecError> 
     let mut properties = Vec::new();
     let mut queries = Vec::new();
     let mut robustness = Vec::new();
+    let mut quantization = Vec::new();
     for (i, p) in raw.property.into_iter().enumerate() {
         let f = |x: &str| format!("property[{i}].{x}");
         let (obs_low, obs_high) = resolve_box(
@@ -246,12 +258,48 @@ pub fn parse(text: &str, path: &Path, model: &Model) -> Result<Spec, SpecError> 
             p.box_from_log.as_deref(),
             p.margin,
         )?;
+        let others =
+            p.action.is_some() || p.limits.is_some() || p.linear.is_some() || p.argmax.is_some();
+        if let Some(eps) = p.epsilon {
+            if others || p.robustness.is_some() {
+                return Err(err(
+                    &f("epsilon"),
+                    "give exactly one of: action + limits, linear, argmax, robustness, epsilon"
+                        .into(),
+                ));
+            }
+            if eps.len() != n_out {
+                return Err(err(
+                    &f("epsilon"),
+                    format!(
+                        "has {} entries, but the model has {n_out} actions",
+                        eps.len()
+                    ),
+                ));
+            }
+            if let Some(j) = eps.iter().position(|e| !(e.is_finite() && *e >= 0.0)) {
+                return Err(err(
+                    &f(&format!("epsilon[{j}]")),
+                    format!("is {}, expected a finite number ≥ 0", eps[j]),
+                ));
+            }
+            quantization.push(QuantProperty {
+                name: p
+                    .name
+                    .unwrap_or_else(|| format!("int8 within ε, property {i}")),
+                obs_low,
+                obs_high,
+                epsilon: eps,
+                required: p.required.unwrap_or(true),
+            });
+            continue;
+        }
         if let Some(rb) = p.robustness {
-            if p.action.is_some() || p.limits.is_some() || p.linear.is_some() || p.argmax.is_some()
-            {
+            if others {
                 return Err(err(
                     &f("robustness"),
-                    "give exactly one of: action + limits, linear, argmax, robustness".into(),
+                    "give exactly one of: action + limits, linear, argmax, robustness, epsilon"
+                        .into(),
                 ));
             }
             let r = Robustness {
@@ -358,7 +406,8 @@ pub fn parse(text: &str, path: &Path, model: &Model) -> Result<Spec, SpecError> 
             _ => {
                 return Err(err(
                     &f("action"),
-                    "give exactly one of: action + limits, linear, argmax, robustness".into(),
+                    "give exactly one of: action + limits, linear, argmax, robustness, epsilon"
+                        .into(),
                 ));
             }
         }
@@ -431,6 +480,7 @@ pub fn parse(text: &str, path: &Path, model: &Model) -> Result<Spec, SpecError> 
         properties,
         queries,
         robustness,
+        quantization,
         units,
     })
 }
