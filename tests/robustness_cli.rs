@@ -221,4 +221,47 @@ fn int8_against_float_is_certified_refuted_and_checked() {
         assert!(err.contains(says), "{says}: {err}");
         assert!(cert.is_none());
     }
+
+    // Replay of the float log through an int8 controller calibrated on it:
+    // within the certified ε by default, not bit-exact.
+    let log = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/logs/cartpole-hard/run.mcap");
+    let q2 = d.join("int8-log");
+    let (code, out, err) = gpo(&[
+        "export",
+        "--model",
+        model_path().to_str().unwrap(),
+        "--out",
+        q2.to_str().unwrap(),
+        "--quantize",
+        "int8",
+        "--calibrate",
+        log.to_str().unwrap(),
+        "--epsilon-budget",
+        "1",
+    ]);
+    assert_eq!(code, 0, "{out}{err}");
+    let replay = |extra: &[&str]| {
+        let qm = q2.join("qmodel.json");
+        let mut argv: Vec<String> = vec![
+            "verify".into(),
+            "replay".into(),
+            "--log".into(),
+            log.to_str().unwrap().into(),
+            "--model".into(),
+            model_path().to_str().unwrap().into(),
+            "--quantized".into(),
+            qm.to_str().unwrap().into(),
+        ];
+        argv.extend(extra.iter().map(|s| s.to_string()));
+        let refs: Vec<&str> = argv.iter().map(String::as_str).collect();
+        gpo(&refs)
+    };
+    let (code, out, err) = replay(&["--epsilon-budget", "2"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(
+        out.contains("certified bound on |int8 - float| over the log's observation box"),
+        "{out}"
+    );
+    let (code, out, err) = replay(&["--tolerance", "exact"]);
+    assert_eq!(code, 1, "{out}{err}");
 }

@@ -227,15 +227,8 @@ fn certify_epsilon(args: &ExportArgs, model: &Model, q: &QModel, obs: &[Vec<f32>
     if budget == 0.0 {
         return Ok(());
     }
-    let n = model.obs_dim;
-    let mut low = vec![f64::INFINITY; n];
-    let mut high = vec![f64::NEG_INFINITY; n];
-    for o in obs {
-        for (i, v) in o.iter().enumerate().take(n) {
-            low[i] = low[i].min(f64::from(*v));
-            high[i] = high[i].max(f64::from(*v));
-        }
-    }
+    let (low, high) =
+        gpo_verify::bounds::quant::observed_box(obs.iter().map(Vec::as_slice), model.obs_dim);
     let opts = gpo_verify::bounds::Options {
         time_limit_s: budget,
         max_branches: usize::MAX,

@@ -17,7 +17,9 @@ use gpo_verify::bounds::{certify, spec, vnnlib, Status};
 use gpo_verify::log::ros2::{read_ros2, JointField, Selection};
 use gpo_verify::log::{read_log_with, LogError, ReadOptions, Reference};
 use gpo_verify::replay::harness::CrateController;
-use gpo_verify::replay::{replay, Controller, InterpreterController, Report, Tolerance};
+use gpo_verify::replay::{
+    replay, Controller, InterpreterController, QuantizedController, Report, Tolerance,
+};
 
 /// `gpo verify` subcommands.
 #[derive(Debug, Subcommand)]
@@ -82,6 +84,25 @@ pub struct ReplayArgs {
     /// Check a generated crate (`gpo export`'s output directory), compiled into a harness with cargo.
     #[arg(long = "crate", value_name = "DIR")]
     crate_dir: Option<PathBuf>,
+    /// With --model (the float model): check its int8 controller (`qmodel.json`) instead. The
+    /// default tolerance is then the certified bound on |int8 − float| over the log's
+    /// observation box (see `gpo verify bounds --quantized`).
+    #[arg(
+        long,
+        value_name = "QMODEL",
+        requires = "model",
+        conflicts_with = "crate_dir"
+    )]
+    quantized: Option<PathBuf>,
+    /// With --quantized: seconds to spend certifying that tolerance (any budget gives a sound
+    /// bound, a larger one a tighter).
+    #[arg(
+        long,
+        value_name = "SECS",
+        default_value_t = 10.0,
+        requires = "quantized"
+    )]
+    epsilon_budget: f64,
     /// `exact`, or bounds such as `abs=1e-5,rel=1e-4,ulp=4` (any one suffices). Default: exact for
     /// logs marked as bit-exact references, `abs=1e-5,rel=1e-5` for others.
     #[arg(long, value_name = "SPEC")]
@@ -232,6 +253,18 @@ fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
             )
         }
     };
+    if let (Some(m), Some(qpath)) = (&args.model, &args.quantized) {
+        return run_replay_quantized(
+            args,
+            m,
+            qpath,
+            &steps,
+            log_sha.as_deref(),
+            reference,
+            given,
+            note,
+        );
+    }
     let mut ctrl: Box<dyn Controller> = match (&args.model, &args.crate_dir) {
         (Some(m), _) => Box::new(InterpreterController::new(
             &Model::load(m)?,
@@ -254,6 +287,93 @@ fn run_replay(args: &ReplayArgs) -> Result<ExitCode> {
         ),
     };
     let mut report = replay(&steps, log_sha.as_deref(), ctrl.as_mut(), tol)?;
+    report.log = args.log.display().to_string();
+    report.tolerance_reason = reason;
+    if let Some(n) = note {
+        eprintln!("{n}");
+    }
+    finish(&report, args.json.as_ref(), args.junit.as_ref())
+}
+
+/// `gpo verify replay --model F --quantized Q`: the log through the int8
+/// controller, by default within the certified `ε` over the log's box.
+#[allow(clippy::too_many_arguments)]
+fn run_replay_quantized(
+    args: &ReplayArgs,
+    model_path: &std::path::Path,
+    qpath: &std::path::Path,
+    steps: &[gpo_verify::log::Step],
+    log_sha: Option<&str>,
+    reference: Reference,
+    given: Option<Tolerance>,
+    note: Option<String>,
+) -> Result<ExitCode> {
+    let model = Model::load(model_path)?;
+    let q = QModel::load(qpath)?;
+    anyhow::ensure!(
+        q.float_sha256 == model.sha256()?,
+        "{}: quantised from the model with sha256 {}, but --model {} has sha256 {}",
+        qpath.display(),
+        q.float_sha256,
+        model_path.display(),
+        model.sha256()?
+    );
+    let (tol, reason) = match given {
+        Some(t) => (t, "given with --tolerance".to_string()),
+        None => {
+            let (low, high) =
+                quant::observed_box(steps.iter().map(|s| s.obs.as_slice()), model.obs_dim);
+            anyhow::ensure!(
+                !steps.is_empty(),
+                "{}: the log holds no steps",
+                args.log.display()
+            );
+            anyhow::ensure!(
+                args.epsilon_budget.is_finite() && args.epsilon_budget > 0.0,
+                "--epsilon-budget is {}: expected seconds > 0",
+                args.epsilon_budget
+            );
+            let opts = gpo_verify::bounds::Options {
+                time_limit_s: args.epsilon_budget,
+                max_branches: usize::MAX,
+                ..gpo_verify::bounds::Options::default()
+            };
+            let e = quant::epsilon(&model, &q, &low, &high, &quant::Goal::Ratio(2.0), &opts)
+                .with_context(|| {
+                    format!(
+                        "{}: certifying the int8 tolerance over the log's observation box (give --tolerance to skip)",
+                        args.log.display()
+                    )
+                })?;
+            let eps = e.epsilon.iter().copied().fold(0.0, f64::max);
+            anyhow::ensure!(
+                eps.is_finite(),
+                "{}: no finite bound on |int8 - float| over the log's box (give --tolerance)",
+                args.log.display()
+            );
+            // A log from outside gpo-runtime is itself within EXTERNAL of the float model.
+            let external = match (reference, Tolerance::EXTERNAL) {
+                (Reference::External, Tolerance::Within { abs, .. }) => abs,
+                _ => 0.0,
+            };
+            (
+                Tolerance::Within {
+                    abs: eps + external,
+                    rel: 0.0,
+                    ulp: 0,
+                },
+                format!(
+                    "the certified bound on |int8 - float| over the log's observation box, {eps:.3e} (largest difference found {:.3e}; {} regions, {:.1} s){}",
+                    e.found.iter().copied().fold(0.0, f64::max),
+                    e.regions,
+                    e.seconds,
+                    if external > 0.0 { ", plus the default for logs from outside gpo-runtime" } else { "" }
+                ),
+            )
+        }
+    };
+    let mut ctrl = QuantizedController::new(&q, &qpath.display().to_string())?;
+    let mut report = replay(steps, log_sha, &mut ctrl, tol)?;
     report.log = args.log.display().to_string();
     report.tolerance_reason = reason;
     if let Some(n) = note {

@@ -30,8 +30,12 @@ fn robustness_of_the_fixture_controllers() {
         ("fixtures/golden/mlp/model.json", 1.0, 0.01),
     ] {
         let m = fixture(rel);
+        // Figures (the README's) with GPO_EPS_BUDGET set; a short budget in
+        // CI, where only the assertions matter.
+        let figures = std::env::var_os("GPO_EPS_BUDGET").is_some();
         let opts = Options {
             time_limit_s: 20.0,
+            max_branches: if figures { 4000 } else { 300 },
             ..Options::default()
         };
         // Measure first with a generous η, then pose η between the search's
@@ -46,7 +50,12 @@ fn robustness_of_the_fixture_controllers() {
             assert!(f <= b, "found {f} above the bound {b}");
         }
         let found = r.found.iter().copied().fold(0.0, f64::max);
-        for x in [2.0, 3.0, 5.0, 10.0] {
+        let multiples: &[f64] = if figures {
+            &[2.0, 3.0, 5.0, 10.0]
+        } else {
+            &[2.0]
+        };
+        for &x in multiples {
             let tight = check(&m, &property(&m, half, delta, x * found), &opts).unwrap();
             println!(
                 "  η = {x} × found = {:.6}: {:?}, bound {:?}, {} branches, {:.2} s",

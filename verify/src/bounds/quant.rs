@@ -253,6 +253,23 @@ pub fn check_pair(
     Ok(())
 }
 
+/// The smallest box holding every observation (`n` entries each; `±∞`
+/// sides if there are none), e.g. a log's or a calibration's.
+pub fn observed_box<'a>(
+    obs: impl IntoIterator<Item = &'a [f32]>,
+    n: usize,
+) -> (Vec<f64>, Vec<f64>) {
+    let mut low = vec![f64::INFINITY; n];
+    let mut high = vec![f64::NEG_INFINITY; n];
+    for o in obs {
+        for (i, v) in o.iter().enumerate().take(n) {
+            low[i] = low[i].min(f64::from(*v));
+            high[i] = high[i].max(f64::from(*v));
+        }
+    }
+    (low, high)
+}
+
 /// The int8 input code of `x` for entry `i`.
 fn code(q: &QModel, i: usize, x: f32) -> i8 {
     quantize_input(x, q.input.a[i], q.input.c[i])

@@ -115,6 +115,71 @@ impl InterpreterController {
     }
 }
 
+/// The int8 controller of a `qmodel.json`, through `gpo-export`'s quantised
+/// interpreter (the integer arithmetic of the generated int8 crate).
+#[derive(Debug, Clone)]
+pub struct QuantizedController {
+    interp: gpo_export::qinterp::QInterpreter,
+    float_sha256: String,
+    actions: usize,
+    name: String,
+}
+
+impl QuantizedController {
+    /// Wraps a loaded quantised model; `name` is what reports call it.
+    pub fn new(q: &gpo_export::qmodel::QModel, name: &str) -> Result<Self, ReplayError> {
+        let actions = q.validate().map_err(gpo_export::ExportError::from)?;
+        Ok(QuantizedController {
+            interp: gpo_export::qinterp::QInterpreter::new(q)
+                .map_err(gpo_export::ExportError::from)?,
+            float_sha256: q.float_sha256.clone(),
+            actions,
+            name: name.to_string(),
+        })
+    }
+}
+
+impl Controller for QuantizedController {
+    fn describe(&self) -> String {
+        format!(
+            "{} (int8) through gpo-export's quantised interpreter",
+            self.name
+        )
+    }
+    fn obs_dim(&self) -> usize {
+        self.interp.obs_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.actions
+    }
+    /// The float model it was quantised from: the model a float log names.
+    fn model_sha256(&self) -> Option<String> {
+        Some(self.float_sha256.clone())
+    }
+    /// Stateless (feed-forward), so the steps are split over the cores.
+    fn run(&mut self, obs: &[&[f32]], starts: &[bool]) -> Result<Vec<Vec<f32>>, ReplayError> {
+        use rayon::prelude::*;
+        let n = obs.len().min(starts.len());
+        let parts = split_at_starts(&starts[..n], rayon::current_num_threads());
+        let runs: Vec<Vec<Vec<f32>>> = parts
+            .into_par_iter()
+            .map(|(from, to)| {
+                let mut interp = self.interp.clone();
+                obs[from..to]
+                    .iter()
+                    .map(|o| {
+                        interp
+                            .act(o)
+                            .map(gpo_export::interp::Action::into_vec)
+                            .map_err(|e| ReplayError::from(gpo_export::ExportError::from(e)))
+                    })
+                    .collect::<Result<Vec<_>, _>>()
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(runs.into_iter().flatten().collect())
+    }
+}
+
 impl Controller for InterpreterController {
     fn describe(&self) -> String {
         format!("{} through gpo-export's interpreter", self.name)
