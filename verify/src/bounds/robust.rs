@@ -312,8 +312,9 @@ struct Search<'a> {
 }
 
 impl Search<'_> {
-    /// The pair for `x = (o, d)`, its changes recorded; the change of action `k`.
-    fn eval(&mut self, x: &[f64], k: usize) -> f64 {
+    /// The pair for `x = (o, d)`, its changes recorded; the change of every
+    /// action (NaN where the interpreter gave none).
+    fn eval(&mut self, x: &[f64]) -> Vec<f64> {
         let n = self.p.obs_low.len();
         let obs: Vec<f32> = (0..n)
             .map(|i| snap(x[i], self.p.obs_low[i], self.p.obs_high[i]))
@@ -322,14 +323,14 @@ impl Search<'_> {
             .map(|i| reading(obs[i], x[n + i], self.p.delta[i]))
             .collect();
         self.evaluations += 2;
+        let mut changes = vec![f64::NAN; self.best.len()];
         let (Some(a), Some(b)) = (actions(self.interp, &obs), actions(self.interp, &read)) else {
-            return f64::NAN;
+            return changes;
         };
-        let mut here = f64::NAN;
         for (j, (u, v)) in a.iter().zip(&b).enumerate() {
             let c = (f64::from(*v) - f64::from(*u)).abs();
-            if j == k {
-                here = c;
+            if let Some(slot) = changes.get_mut(j) {
+                *slot = c;
             }
             if let Some(best) = self.best.get_mut(j) {
                 if c > best.0 {
@@ -345,7 +346,7 @@ impl Search<'_> {
                 }
             }
         }
-        here
+        changes
     }
 
     /// Samples then projected gradient ascent per action.
@@ -383,19 +384,20 @@ impl Search<'_> {
                     }
                 })
                 .collect();
-            let c = self.eval(&x, 0);
+            let c = self.eval(&x);
             starts.push((c, x));
         }
         for k in 0..self.best.len() {
+            // Each start's changes were recorded when it was sampled.
             let mut scored: Vec<(f64, Vec<f64>)> = starts
                 .iter()
-                .map(|(_, x)| (self.eval(x, k), x.clone()))
+                .map(|(c, x)| (c.get(k).copied().unwrap_or(f64::NAN), x.clone()))
                 .collect();
             scored.sort_by(|a, b| b.0.total_cmp(&a.0));
             for (_, start) in scored.into_iter().take(4) {
                 let mut x = start;
                 let mut step: Vec<f64> = (0..2 * n).map(|i| 0.05 * (hi[i] - lo[i])).collect();
-                let mut cur = self.eval(&x, k);
+                let mut cur = self.eval(&x).get(k).copied().unwrap_or(f64::NAN);
                 for _ in 0..steps {
                     let mut moved = false;
                     for i in 0..2 * n {
@@ -405,7 +407,7 @@ impl Search<'_> {
                         for dir in [1.0, -1.0] {
                             let mut y = x.clone();
                             y[i] = (y[i] + dir * step[i]).clamp(lo[i], hi[i]);
-                            let c = self.eval(&y, k);
+                            let c = self.eval(&y).get(k).copied().unwrap_or(f64::NAN);
                             if c > cur {
                                 (x, cur, moved) = (y, c, true);
                                 break;
