@@ -117,7 +117,7 @@ impl Options {
 }
 
 /// The next f32 towards −∞ (`up = false`) or +∞ of a finite `x` (MSRV 1.85 lacks `next_up`).
-fn f32_step(x: f32, up: bool) -> f32 {
+pub(crate) fn f32_step(x: f32, up: bool) -> f32 {
     if x == 0.0 {
         let tiny = f32::from_bits(1);
         return if up { tiny } else { -tiny };

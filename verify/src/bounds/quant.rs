@@ -277,16 +277,7 @@ fn code(q: &QModel, i: usize, x: f32) -> i8 {
 
 /// The smallest f32 `≥ x` and the largest `≤ y`.
 fn f32_inside(x: f64, y: f64) -> (f32, f32) {
-    let up = |v: f32| {
-        if v == 0.0 {
-            f32::from_bits(1)
-        } else if v > 0.0 {
-            f32::from_bits(v.to_bits() + 1)
-        } else {
-            f32::from_bits(v.to_bits() - 1)
-        }
-    };
-    let down = |v: f32| -up(-v);
+    let (up, down) = (|v| super::f32_step(v, true), |v| super::f32_step(v, false));
     let mut a = x as f32;
     if f64::from(a) < x {
         a = up(a);

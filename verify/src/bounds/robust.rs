@@ -280,14 +280,9 @@ fn reading(o: f32, d: f64, delta: f64) -> f32 {
     o
 }
 
+/// The next f32 from `x` towards `to`.
 fn f32_towards(x: f32, to: f64) -> f32 {
-    let up = to > f64::from(x);
-    if x == 0.0 {
-        let t = f32::from_bits(1);
-        return if up { t } else { -t };
-    }
-    let b = x.to_bits();
-    f32::from_bits(if (x > 0.0) == up { b + 1 } else { b - 1 })
+    super::f32_step(x, to > f64::from(x))
 }
 
 /// The f32 value nearest `x` inside `[lo, hi]` (if there is one).
