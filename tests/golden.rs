@@ -62,7 +62,7 @@ fn golden_fixtures_are_current() {
 
 /// The PyTorch-made ONNX actors (`fixtures/onnx/make_fixtures.py`) as
 /// imported by `gpo import onnx`, and the crates generated from them (run on
-/// the Cortex-M4F by `tests/firmware_qemu.rs`).
+/// the Cortex-M4F by `tests/integration/firmware_qemu.rs`).
 #[test]
 fn imported_onnx_goldens_are_current() {
     use gpo_export::onnx::import::{import_file, HeadChoice, ImportOptions};
@@ -94,7 +94,7 @@ fn imported_onnx_goldens_are_current() {
 }
 
 /// The golden MLP quantised to int8 ([`support::quantized_mlp`]) and the
-/// crate generated from it (run on every core by `tests/firmware_qemu.rs`).
+/// crate generated from it (run on every core by `tests/integration/firmware_qemu.rs`).
 #[test]
 fn quantized_golden_is_current() {
     let mut stale = vec![];

@@ -6,7 +6,7 @@
 //! with the runtime's `arm-asm` feature), plus per-input and per-block
 //! overheads; activations cost a fixed count per element. The constants were
 //! read off the disassembly and then set so that the four golden fixtures'
-//! totals match QEMU's `-icount` counts; `tests/firmware_qemu.rs` checks
+//! totals match QEMU's `-icount` counts; `tests/integration/firmware_qemu.rs` checks
 //! every fixture's estimate against its measurement (within 15 %) in both
 //! builds, so a runtime change that moves the counts moves this model too.
 //! Counts are instructions, not cycles: `vdiv` (in every tanh) takes 14
@@ -103,7 +103,7 @@ pub fn instructions(model: &Model, shape: &Shape, build: Build) -> Vec<f64> {
 /// Bytes of stack `act` may use: every layer's output buffer and the GRU's
 /// two gate buffers (`2·3H` values), as if none overlapped, plus the saved
 /// registers and the call (256 B; 104 B more for `arm-asm`'s `vpush`).
-/// `tests/firmware_qemu.rs` checks that the painted high-water mark stays
+/// `tests/integration/firmware_qemu.rs` checks that the painted high-water mark stays
 /// below it.
 pub fn stack_bytes(model: &Model, shape: &Shape, build: Build) -> usize {
     let buffers: usize = model

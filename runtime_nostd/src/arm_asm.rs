@@ -6,7 +6,7 @@
 //! it is `acc + fl(w·x)` rounded, exactly what `acc += w * x` compiles to
 //! without the feature. What changes is the loads: LLVM issues one `vldr` per
 //! weight (about 2.25 instructions per multiply-accumulate), this issues one
-//! `vldmia` per eight (about 1.3). `tests/firmware_qemu.rs` checks the bits
+//! `vldmia` per eight (about 1.3). `tests/integration/firmware_qemu.rs` checks the bits
 //! against the host, which runs the portable kernel.
 //!
 //! Rust's `sreg` operand classes need the `vfp2` target feature, which

@@ -28,7 +28,7 @@
 //! them signals only job steps and so never reaches gpo. A plain `scancel`,
 //! a preemption and the time limit itself send SIGTERM to every process,
 //! then SIGKILL after the cluster's `KillWait` (30 s by default): long enough
-//! for the checkpoint. `tests/slurm_sweep.rs` runs each path on a one-node
+//! for the checkpoint. `tests/integration/slurm_sweep.rs` runs each path on a one-node
 //! cluster (`.ci/slurm-up`).
 
 use std::path::{Path, PathBuf};

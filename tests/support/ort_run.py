@@ -1,4 +1,4 @@
-"""Runs an ONNX model with onnxruntime over a sequence of observations (the cross-check in tests/onnx_interop.rs).
+"""Runs an ONNX model with onnxruntime over a sequence of observations (the cross-check in tests/integration/onnx_interop.rs).
 
     python3 tests/support/ort_run.py MODEL.onnx OUTPUT_NAME steps.json > outputs.json
 

@@ -5,7 +5,7 @@
 //! passes, unless `GPO_REQUIRE_SLURM` is set, as CI sets it.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::path::Path;
 use std::process::Command;

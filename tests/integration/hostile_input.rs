@@ -1,7 +1,7 @@
 //! The reproducers of a hostile-input campaign, through the CLI: each is bad input that exits 2 with a message naming the field, the value and the limit, and never a panic, an abort or a silent run.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::path::Path;
 

@@ -1,7 +1,7 @@
 //! `gpo sweep` expands a grid into jobs that run under a shell, GNU parallel's input format and a Slurm array script; `gpo report` merges the finished runs and lists the rest.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::process::Command;
 

@@ -5,7 +5,7 @@
 //! fewest ULPs that alter an action fails with exit code 1; bad input exits 2.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::path::Path;
 

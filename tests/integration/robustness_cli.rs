@@ -1,7 +1,7 @@
 //! `gpo verify bounds` with a robustness property on the fixture controller: certified with its bound, refuted with a pair the interpreter reproduces, and bad δ or η named with exit 2.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::path::Path;
 

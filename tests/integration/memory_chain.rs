@@ -1,7 +1,7 @@
 //! GRU learners through the whole chain from the CLI: train on a memory task, export, replay bit-exactly, certify action limits one step at a time.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::path::Path;
 

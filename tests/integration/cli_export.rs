@@ -1,7 +1,7 @@
 //! `gpo export` end to end: it writes a crate that builds, and bad input exits 2 with a message naming file and field, touching nothing.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use support::gpo;
 

@@ -1,7 +1,7 @@
 //! Ctrl-C (SIGINT) and SIGTERM during `gpo train` write a checkpoint, say how to resume, and `--resume DIR` finishes bit-exactly.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};

@@ -5,7 +5,7 @@
 //! observations drawn here and the golden MLP's actions through the interpreter.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use gpo_export::interp::Interpreter;
 use gpo_export::model::Model;

@@ -1,7 +1,7 @@
 //! Logs that are sound MCAP but lie: undefined channels, lost, duplicated or late records, statistics that disagree, lengths and chunk sizes that ask for more memory than the file holds. Each is bad input with an error that names what and where.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::path::Path;
 
@@ -151,7 +151,7 @@ fn statistics_that_disagree_with_the_messages_are_bad_input() {
 
 /// A string length flipped to ~4 GiB, in a record the data CRC would only
 /// catch after it was parsed: refused by our layout check, by name, before
-/// mcap's parser (which would allocate it) runs. (`tests/hostile_input.rs`
+/// mcap's parser (which would allocate it) runs. (`tests/integration/hostile_input.rs`
 /// runs the same under an address-space limit.)
 #[test]
 fn a_huge_declared_string_length_is_refused_before_parsing() {

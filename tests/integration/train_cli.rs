@@ -1,7 +1,7 @@
 //! `gpo train`, `gpo eval`, `gpo tasks`, `gpo algos` behave as the command-line contract in docs/design.md says.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use support::gpo;
 

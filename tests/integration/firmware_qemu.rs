@@ -9,7 +9,7 @@
 //! for the runtime's `arm-asm` feature, and for `m3` and `m0`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::path::PathBuf;
 use std::time::Duration;

@@ -4,7 +4,7 @@
 //! unknown config keys are tested with the rest of `gpo train` in `train_cli.rs`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use support::{fixture, gpo};
 

@@ -9,7 +9,7 @@
 //!   sequences; the argmax agrees wherever the reference margin exceeds that.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use fixture_gru::Controller as GruController;
 use fixture_history::Controller as HistoryController;

@@ -1,7 +1,7 @@
 //! Replay of a recurrent (GRU) controller: state resets at every episode start, through the interpreter and the generated crate.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::path::Path;
 

@@ -1,7 +1,7 @@
 //! `gpo verify bounds` with linear and argmax properties and VNNLIB, and `gpo import vnnlib`, on imported networks.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use gpo_export::interp::Interpreter;
 use gpo_export::model::Model;

@@ -7,7 +7,7 @@
 //! reference margin exceeds twice that (measured: 2.4e-7 and 3.1e-7).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use gpo_export::checkpoint::CheckpointView;
 use gpo_export::freeze;

@@ -1,7 +1,7 @@
 //! `gpo verify bounds` on a policy trained by `gpo train`: wide limits certified, limits inside the observed actions violated with a real counterexample, exit codes.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::path::Path;
 

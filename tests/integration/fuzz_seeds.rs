@@ -1,7 +1,7 @@
 //! The fuzz targets' regression seeds (`fuzz/seeds/`, written by `fuzz/make_seeds.py`) as ordinary tests: each hostile input gives the error that names it, each fixture reads.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 

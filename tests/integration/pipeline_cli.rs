@@ -1,7 +1,7 @@
 //! `gpo pipeline` runs every stage to the end on a small budget, leaves the files it names, and guards its output directory.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::process::Command;
 

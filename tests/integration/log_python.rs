@@ -4,7 +4,7 @@
 //! `GPO_REQUIRE_PYTHON_CHECKS=1`, which turns a missing package into a failure.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use gpo_verify::log::read_log;
 use serde_json::{json, Value};

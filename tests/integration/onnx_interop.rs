@@ -7,7 +7,7 @@
 //! the figures are printed and written to `target/onnx-agreement.txt`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-mod support;
+use crate::support;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
