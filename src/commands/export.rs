@@ -227,27 +227,13 @@ fn certify_epsilon(args: &ExportArgs, model: &Model, q: &QModel, obs: &[Vec<f32>
     if budget == 0.0 {
         return Ok(());
     }
-    let (low, high) =
-        gpo_verify::bounds::quant::observed_box(obs.iter().map(Vec::as_slice), model.obs_dim);
-    let opts = gpo_verify::bounds::Options {
-        time_limit_s: budget,
-        max_branches: usize::MAX,
-        ..gpo_verify::bounds::Options::default()
-    };
-    let e = gpo_verify::bounds::quant::epsilon(
+    let e = gpo_verify::bounds::quant::observed_epsilon(
         model,
         q,
-        &low,
-        &high,
-        &gpo_verify::bounds::quant::Goal::Ratio(2.0),
-        &opts,
+        obs.iter().map(Vec::as_slice),
+        budget,
     )?;
-    let short = |v: &[f64]| {
-        v.iter()
-            .map(|x| format!("{x:.3e}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
+    let short = |v: &[f64]| super::list(v, |x| format!("{x:.3e}"));
     say!(
         "certified over the calibration box: |int8 action - float action| <= [{}] per action (largest found [{}]; {} regions, {:.1} s{})",
         short(&e.epsilon),

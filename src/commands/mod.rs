@@ -9,6 +9,16 @@ macro_rules! say {
     }};
 }
 
+/// `values` as `a, b, c`, each with `fmt` (`|x| format!("{x:.6}")`): how
+/// the command line prints a vector of bounds.
+pub(crate) fn list(values: &[f64], fmt: impl Fn(f64) -> String) -> String {
+    values
+        .iter()
+        .map(|&x| fmt(x))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 pub mod config;
 pub mod export;
 pub mod import;

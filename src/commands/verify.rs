@@ -321,8 +321,6 @@ fn run_replay_quantized(
     let (tol, reason) = match given {
         Some(t) => (t, "given with --tolerance".to_string()),
         None => {
-            let (low, high) =
-                quant::observed_box(steps.iter().map(|s| s.obs.as_slice()), model.obs_dim);
             anyhow::ensure!(
                 !steps.is_empty(),
                 "{}: the log holds no steps",
@@ -333,12 +331,8 @@ fn run_replay_quantized(
                 "--epsilon-budget is {}: expected seconds > 0",
                 args.epsilon_budget
             );
-            let opts = gpo_verify::bounds::Options {
-                time_limit_s: args.epsilon_budget,
-                max_branches: usize::MAX,
-                ..gpo_verify::bounds::Options::default()
-            };
-            let e = quant::epsilon(&model, &q, &low, &high, &quant::Goal::Ratio(2.0), &opts)
+            let obs = steps.iter().map(|s| s.obs.as_slice());
+            let e = quant::observed_epsilon(&model, &q, obs, args.epsilon_budget)
                 .with_context(|| {
                     format!(
                         "{}: certifying the int8 tolerance over the log's observation box (give --tolerance to skip)",
@@ -509,12 +503,7 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
     for p in &spec.robustness {
         let r = robust::check(&model, p, &spec.options)
             .with_context(|| format!("{}: cannot certify {:?}", args.model.display(), p.name))?;
-        let short = |v: &[f64]| {
-            v.iter()
-                .map(|x| format!("{x:.6}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
+        let short = |v: &[f64]| super::list(v, |x| format!("{x:.6}"));
         say!(
             "{}: a sensor error of at most δ = [{}] moves each action by at most η = [{}]",
             p.name,
@@ -574,12 +563,7 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
                     p.name
                 )
             })?;
-            let short = |v: &[f64]| {
-                v.iter()
-                    .map(|x| format!("{x:.6}"))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            };
+            let short = |v: &[f64]| super::list(v, |x| format!("{x:.6}"));
             let b = &r.bounds;
             say!(
                 "{}: the int8 controller's actions within ε = [{}] of the float model's",

@@ -623,6 +623,25 @@ impl Search<'_> {
     }
 }
 
+/// The certified `|a_q − a_f|` over the box of `obs` (a calibration set or a
+/// log), searched for `seconds` towards a bound within 2× of the largest
+/// difference found: what `gpo export --quantize` prints and what
+/// `gpo verify replay --quantized` takes as its default tolerance.
+pub fn observed_epsilon<'a>(
+    model: &Model,
+    q: &QModel,
+    obs: impl IntoIterator<Item = &'a [f32]>,
+    seconds: f64,
+) -> crate::Result<Epsilon> {
+    let (low, high) = observed_box(obs, model.obs_dim);
+    let opts = Options {
+        time_limit_s: seconds,
+        max_branches: usize::MAX,
+        ..Options::default()
+    };
+    epsilon(model, q, &low, &high, &Goal::Ratio(2.0), &opts)
+}
+
 /// Bounds `|a_q − a_f|` over the box `[low, high]` for the float `model`
 /// and its int8 `q`, until the [`Goal`] is met (or, for
 /// [`Goal::Within`], refuted), or `opts`' time and branch budgets end.

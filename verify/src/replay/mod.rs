@@ -156,28 +156,48 @@ impl Controller for QuantizedController {
     fn model_sha256(&self) -> Option<String> {
         Some(self.float_sha256.clone())
     }
-    /// Stateless (feed-forward), so the steps are split over the cores.
+    /// Stateless (feed-forward): no reset at episode starts is needed, but
+    /// the steps are split over the cores as for the float interpreter.
     fn run(&mut self, obs: &[&[f32]], starts: &[bool]) -> Result<Vec<Vec<f32>>, ReplayError> {
-        use rayon::prelude::*;
-        let n = obs.len().min(starts.len());
-        let parts = split_at_starts(&starts[..n], rayon::current_num_threads());
-        let runs: Vec<Vec<Vec<f32>>> = parts
-            .into_par_iter()
-            .map(|(from, to)| {
-                let mut interp = self.interp.clone();
-                obs[from..to]
-                    .iter()
-                    .map(|o| {
-                        interp
-                            .act(o)
-                            .map(gpo_export::interp::Action::into_vec)
-                            .map_err(|e| ReplayError::from(gpo_export::ExportError::from(e)))
-                    })
-                    .collect::<Result<Vec<_>, _>>()
-            })
-            .collect::<Result<_, _>>()?;
-        Ok(runs.into_iter().flatten().collect())
+        run_split(&self.interp, obs, starts, |interp, o, _| {
+            interp
+                .act(o)
+                .map(gpo_export::interp::Action::into_vec)
+                .map_err(|e| ReplayError::from(gpo_export::ExportError::from(e)))
+        })
     }
+}
+
+/// Runs `obs` through copies of `interp`, one run of whole episodes per core
+/// (episodes are independent: each starts from a reset state); `step` gets
+/// the copy, the observation and whether an episode starts there. The
+/// actions are the ones a single copy gives, in the same order.
+fn run_split<I, F>(
+    interp: &I,
+    obs: &[&[f32]],
+    starts: &[bool],
+    step: F,
+) -> Result<Vec<Vec<f32>>, ReplayError>
+where
+    I: Clone + Sync,
+    F: Fn(&mut I, &[f32], bool) -> Result<Vec<f32>, ReplayError> + Sync,
+{
+    use rayon::prelude::*;
+    let n = obs.len().min(starts.len());
+    let (obs, starts) = (&obs[..n], &starts[..n]);
+    let parts = split_at_starts(starts, rayon::current_num_threads());
+    let runs: Vec<Vec<Vec<f32>>> = parts
+        .into_par_iter()
+        .map(|(from, to)| {
+            let mut copy = interp.clone();
+            obs[from..to]
+                .iter()
+                .zip(&starts[from..to])
+                .map(|(o, start)| step(&mut copy, o, *start))
+                .collect::<Result<Vec<_>, _>>()
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(runs.into_iter().flatten().collect())
 }
 
 impl Controller for InterpreterController {
@@ -196,32 +216,15 @@ impl Controller for InterpreterController {
     fn model_sha256(&self) -> Option<String> {
         Some(self.sha256.clone())
     }
-    /// Episodes are independent (each starts from a reset state), so the
-    /// steps are cut at episode starts into one run of whole episodes per
-    /// core, each through its own copy of the interpreter; the actions are
-    /// the ones a single interpreter gives, in the same order.
+    /// Episodes run in parallel, each from a reset state.
     fn run(&mut self, obs: &[&[f32]], starts: &[bool]) -> Result<Vec<Vec<f32>>, ReplayError> {
-        let n = obs.len().min(starts.len());
-        let (obs, starts) = (&obs[..n], &starts[..n]);
-        let parts = split_at_starts(starts, rayon::current_num_threads());
-        let run_part = |(from, to): (usize, usize)| -> Result<Vec<Vec<f32>>, ReplayError> {
-            let mut interp = self.interp.clone();
-            let mut out = Vec::with_capacity(to - from);
-            for (o, start) in obs[from..to].iter().zip(&starts[from..to]) {
-                if *start {
-                    interp.reset();
-                }
-                let a = interp.act(o).map_err(gpo_export::ExportError::from)?;
-                out.push(a.into_vec());
+        run_split(&self.interp, obs, starts, |interp, o, start| {
+            if start {
+                interp.reset();
             }
-            Ok(out)
-        };
-        use rayon::prelude::*;
-        let runs: Vec<Vec<Vec<f32>>> = parts
-            .into_par_iter()
-            .map(run_part)
-            .collect::<Result<_, _>>()?;
-        Ok(runs.into_iter().flatten().collect())
+            let a = interp.act(o).map_err(gpo_export::ExportError::from)?;
+            Ok(a.into_vec())
+        })
     }
 }
 
