@@ -111,48 +111,48 @@ fn read_bytes(bytes: &[u8], path: &Path, opts: ReadOptions, threaded: bool) -> P
                 .name("gpo-log-decode".into())
                 .spawn_scoped(scope, move || decoder().run(&batches, &recycle))
         });
-        let (sink, decoding) = match spawned {
-            Some(Ok(handle)) => (
-                Sink::Thread {
-                    to: to_decoder,
-                    recycled,
-                },
-                Some(handle),
-            ),
+        let sink = match spawned {
+            Some(Ok(decoding)) => Sink::Thread {
+                to: to_decoder,
+                recycled,
+                decoding,
+            },
             // No thread to be had: the walk decodes each batch itself.
-            Some(Err(_)) | None => (Sink::Inline(Box::new(decoder())), None),
+            Some(Err(_)) | None => Sink::Inline(Box::new(decoder())),
         };
         let mut r = StepReader::new(path, opts, &shared, sink);
         let scan_error = walk(bytes, opts, &mut |offset, record| r.visit(offset, record));
         r.send();
-        let decoded = match std::mem::replace(&mut r.sink, Sink::Done) {
-            Sink::Inline(d) => d.done(),
-            Sink::Thread { to, .. } => {
-                // Closing the queue ends the decoder's loop.
-                drop(to);
-                match decoding.map(|h| h.join()) {
-                    Some(Ok(d)) => d,
-                    Some(Err(panic)) => std::panic::resume_unwind(panic),
-                    None => decoder().done(),
-                }
-            }
-            Sink::Done => decoder().done(),
-        };
-        r.finish(decoded, scan_error, bytes.len() as u64)
+        r.finish(scan_error, bytes.len() as u64)
     })
 }
 
 /// Where the walk's full batches go.
-enum Sink<'p> {
+enum Sink<'s, 'p> {
     /// To the decoding thread; decoded batches come back to be filled again.
     Thread {
         to: SyncSender<Batch>,
         recycled: Receiver<Batch>,
+        decoding: std::thread::ScopedJoinHandle<'s, Decoded>,
     },
     /// Decoded by the walk itself, where no thread could be started.
     Inline(Box<Decoder<'p>>),
-    /// The walk is over.
-    Done,
+}
+
+impl Sink<'_, '_> {
+    /// Every step decoded: the thread's once the closed queue ends its loop.
+    fn done(self) -> Decoded {
+        match self {
+            Sink::Inline(d) => d.done(),
+            Sink::Thread { to, decoding, .. } => {
+                drop(to);
+                match decoding.join() {
+                    Ok(d) => d,
+                    Err(panic) => std::panic::resume_unwind(panic),
+                }
+            }
+        }
+    }
 }
 
 /// What the walk and the decoder both see.
@@ -287,11 +287,11 @@ const BATCH_BYTES: usize = 1 << 20;
 const BATCH_MESSAGES: usize = 4096;
 
 /// The walk's state.
-struct StepReader<'p> {
+struct StepReader<'s, 'p> {
     path: &'p Path,
     opts: ReadOptions,
     shared: &'p Shared,
-    sink: Sink<'p>,
+    sink: Sink<'s, 'p>,
     encoding: Option<Encoding>,
     /// The walk's own problem (the decoder's, earlier in the file, wins).
     error: Option<LogError>,
@@ -310,8 +310,8 @@ struct StepReader<'p> {
     statistics: Option<(u64, Statistics)>,
 }
 
-impl<'p> StepReader<'p> {
-    fn new(path: &'p Path, opts: ReadOptions, shared: &'p Shared, sink: Sink<'p>) -> Self {
+impl<'s, 'p> StepReader<'s, 'p> {
+    fn new(path: &'p Path, opts: ReadOptions, shared: &'p Shared, sink: Sink<'s, 'p>) -> Self {
         StepReader {
             path,
             opts,
@@ -432,18 +432,17 @@ impl<'p> StepReader<'p> {
             return;
         }
         match &mut self.sink {
-            Sink::Thread { to, recycled } => {
+            Sink::Thread { to, recycled, .. } => {
                 let next = recycled.try_recv().unwrap_or_default();
                 let full = std::mem::replace(&mut self.batch, next);
                 // A send fails only if the decoder panicked, which
-                // `read_bytes` passes on when it joins it.
+                // `Sink::done` passes on when it joins it.
                 let _ = to.send(full);
             }
             Sink::Inline(d) => {
                 d.take(&self.batch);
                 self.batch.clear();
             }
-            Sink::Done => self.batch.clear(),
         }
     }
 
@@ -480,7 +479,8 @@ impl<'p> StepReader<'p> {
     /// The result: the decoder's steps, and the first problem in file
     /// order (the decoder's, whose messages all come before the point where
     /// the walk stopped, then the walk's, then the checks at the end).
-    fn finish(mut self, decoded: Decoded, scan_error: Option<ScanError>, len: u64) -> Partial {
+    fn finish(mut self, scan_error: Option<ScanError>, len: u64) -> Partial {
+        let decoded = self.sink.done();
         let mut out = Partial {
             meta: None,
             encoding: self.encoding,
