@@ -93,20 +93,26 @@ fn imported_onnx_goldens_are_current() {
     );
 }
 
-/// The golden MLP quantised to int8 ([`support::quantized_mlp`]) and the
-/// crate generated from it (run on every core by `tests/integration/firmware_qemu.rs`).
+/// The golden MLP and history controller quantised to int8
+/// ([`support::quantized_mlp`], [`support::quantized_history`]) and the
+/// crates generated from them (run on every core by
+/// `tests/integration/firmware_qemu.rs`).
 #[test]
-fn quantized_golden_is_current() {
+fn quantized_goldens_are_current() {
     let mut stale = vec![];
-    let q = support::quantized_mlp();
-    let opts = CodegenOptions {
-        crate_name: "fixture-mlp-int8".into(),
-        runtime: RuntimeDep::Path("../../../runtime_nostd".into()),
-    };
-    let generated = codegen::generate_quantized(&q, &opts).unwrap();
-    let dir = support::golden_dir("mlp-int8");
-    for (rel, bytes) in &generated.files {
-        check_or_update(&dir.join(rel), bytes, &mut stale);
+    for (name, q) in [
+        ("mlp-int8", support::quantized_mlp()),
+        ("history-int8", support::quantized_history()),
+    ] {
+        let opts = CodegenOptions {
+            crate_name: format!("fixture-{name}"),
+            runtime: RuntimeDep::Path("../../../runtime_nostd".into()),
+        };
+        let generated = codegen::generate_quantized(&q, &opts).unwrap();
+        let dir = support::golden_dir(name);
+        for (rel, bytes) in &generated.files {
+            check_or_update(&dir.join(rel), bytes, &mut stale);
+        }
     }
     assert!(
         stale.is_empty(),

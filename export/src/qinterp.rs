@@ -1,6 +1,7 @@
 //! Runs a `qmodel.json` on the host through `gpo_runtime::quant`'s kernels: the same integer arithmetic as a generated quantised controller, so the same actions.
 
 use gpo_runtime::dense::tile_of;
+use gpo_runtime::history::push_slice;
 use gpo_runtime::quant::{argmax_i8, lookup, lut, qdense_tiled, quantize_input, QLANES};
 
 use crate::error::ModelError;
@@ -23,6 +24,12 @@ enum Step {
 /// A validated quantised model, ready to act.
 #[derive(Debug, Clone)]
 pub struct QInterpreter {
+    /// Raw observation length.
+    obs_dim: usize,
+    /// A history model's window (`[k·obs_dim]`, oldest first), empty otherwise.
+    window: Vec<f32>,
+    /// The next observation starts an episode: it fills the window.
+    fresh: bool,
     a: Vec<f32>,
     c: Vec<f32>,
     steps: Vec<Step>,
@@ -81,6 +88,13 @@ impl QInterpreter {
             ),
         };
         Ok(QInterpreter {
+            obs_dim: model.obs_dim,
+            window: if model.history.is_some() {
+                vec![0.0; model.input_dim()]
+            } else {
+                Vec::new()
+            },
+            fresh: true,
             a: model.input.a.clone(),
             c: model.input.c.clone(),
             steps,
@@ -93,7 +107,14 @@ impl QInterpreter {
 
     /// Observation length.
     pub fn obs_dim(&self) -> usize {
-        self.a.len()
+        self.obs_dim
+    }
+
+    /// Starts an episode: a history model's next observation fills its
+    /// window (a memoryless model has nothing to reset).
+    pub fn reset(&mut self) {
+        self.window.fill(0.0);
+        self.fresh = true;
     }
 
     /// The int8 values the head reads (the last layer's output).
@@ -119,16 +140,24 @@ impl QInterpreter {
     }
 
     fn run(&mut self, obs: &[f32]) -> Result<(), ModelError> {
-        if obs.len() != self.a.len() {
+        if obs.len() != self.obs_dim {
             return Err(ModelError::DimMismatch {
                 field: "obs".into(),
-                expected: self.a.len(),
+                expected: self.obs_dim,
                 got: obs.len(),
             });
         }
+        let input = if self.window.is_empty() {
+            obs
+        } else {
+            push_slice(&mut self.window, obs, self.fresh);
+            self.fresh = false;
+            &self.window
+        };
         self.cur.clear();
         self.cur.extend(
-            obs.iter()
+            input
+                .iter()
                 .zip(self.a.iter().zip(&self.c))
                 .map(|(x, (a, c))| quantize_input(*x, *a, *c)),
         );

@@ -7,6 +7,12 @@
 //! logits, or a table of f32 actions per entry. Each `scale` is the real
 //! value of one int8 step of that stage's output, which is what the tables
 //! and the error analysis need.
+//!
+//! A history controller (`history: k`) keeps its last `k` raw observations
+//! in an f32 window, oldest first, as the float one does
+//! (`gpo_runtime::history`); `input` then quantises the whole window
+//! (`k·obs_dim` entries) at every step, so the int8 model is exactly the
+//! quantised float model over its window.
 
 use std::path::Path;
 
@@ -14,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::document;
 use crate::error::{ExportError, ModelError, Result};
-use crate::model::Provenance;
+use crate::model::{Provenance, MAX_HISTORY};
 
 /// `format` of a quantised model document.
 pub const QMODEL_FORMAT: &str = "gpo-qmodel";
@@ -120,7 +126,12 @@ pub struct QModel {
     pub float_sha256: String,
     /// Observation length, raw task units.
     pub obs_dim: usize,
-    /// Observation → int8.
+    /// A history controller's window `k` (the float model's `history`):
+    /// `input` and the first layer read the last `k` observations stacked
+    /// oldest first (`k·obs_dim` values). Absent: the current observation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history: Option<usize>,
+    /// Observation (or window) → int8, `[window·obs_dim]` entries.
     pub input: QInput,
     /// Layers from the int8 input to the head's input.
     pub layers: Vec<QLayer>,
@@ -175,13 +186,25 @@ impl QModel {
         if self.obs_dim == 0 {
             return Err(invalid("obs_dim".into(), "0".into(), "must be at least 1"));
         }
-        len("input.a".into(), self.obs_dim, self.input.a.len())?;
-        len("input.c".into(), self.obs_dim, self.input.c.len())?;
+        if let Some(k) = self.history {
+            if !(2..=MAX_HISTORY).contains(&k) {
+                return Err(invalid(
+                    "history".into(),
+                    k.to_string(),
+                    &format!(
+                        "a window holds 2..={MAX_HISTORY} observations (leave it out for one)"
+                    ),
+                ));
+            }
+        }
+        let input_dim = self.input_dim();
+        len("input.a".into(), input_dim, self.input.a.len())?;
+        len("input.c".into(), input_dim, self.input.c.len())?;
         for (i, (a, c)) in self.input.a.iter().zip(&self.input.c).enumerate() {
             finite(format!("input.a[{i}]"), *a)?;
             finite(format!("input.c[{i}]"), *c)?;
         }
-        let mut width = self.obs_dim;
+        let mut width = input_dim;
         for (k, layer) in self.layers.iter().enumerate() {
             match layer {
                 QLayer::Dense {
@@ -287,7 +310,31 @@ impl QModel {
             QHead::Tables { tables, .. } => tables.len() * TABLE_LEN * 4,
             QHead::Argmax { .. } => 0,
         };
-        layers + head + self.obs_dim * 8
+        layers + head + self.input_dim() * 8
+    }
+
+    /// Observations in the window the layers read (1 without history).
+    pub fn window(&self) -> usize {
+        self.history.unwrap_or(1)
+    }
+
+    /// Width of the first layer's input: `window() · obs_dim`.
+    pub fn input_dim(&self) -> usize {
+        self.window().saturating_mul(self.obs_dim)
+    }
+
+    /// A history model as a memoryless one over its window (`obs_dim`
+    /// becomes `k·obs_dim`), as [`Model::windowed`](crate::model::Model::windowed)
+    /// does for the float one: the pair certified over a stacked box.
+    pub fn windowed(&self) -> QModel {
+        let Some(k) = self.history else {
+            return self.clone();
+        };
+        let mut q = self.clone();
+        q.history = None;
+        q.obs_dim = self.input_dim();
+        q.obs_names = crate::model::window_names(&self.obs_names, k);
+        q
     }
 
     /// The canonical bytes (what [`QModel::save`] writes).

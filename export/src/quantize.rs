@@ -12,8 +12,10 @@
 //!   runtime's f32 function; the head: `table[q] = head(q·s_in)`, the f32
 //!   head, so every action is inside the limits.
 //!
-//! Feed-forward models only (a leading normaliser, dense layers,
-//! activations): history windows and GRU cells are refused by name.
+//! Feed-forward models (a leading normaliser, dense layers, activations),
+//! on the current observation or on a history window (quantised as the
+//! memoryless model over its window, [`Model::windowed`]); GRU cells are
+//! refused by name.
 
 use gpo_runtime::activation::Activation;
 use gpo_runtime::dense::dense_row;
@@ -68,23 +70,53 @@ enum Stage<'a> {
     Act(Activation),
 }
 
-/// Quantises `model` with scales set by `observations` (raw task units, each
-/// `obs_dim` long; `source` says what they were, for the document).
+/// Quantises `model` with scales set by `observations`: what its layers
+/// read, in raw task units — observations (`obs_dim` long) or, for a
+/// history model, windows (`k·obs_dim`, oldest first; [`windows`] makes
+/// them from episodes). `source` says what they were, for the document.
 pub fn quantize(model: &Model, observations: &[Vec<f32>], source: &str) -> Result<QModel> {
+    model.validate().map_err(ExportError::Model)?;
+    let mut q = quantize_flat(&model.windowed(), model.sha256()?, observations, source)?;
+    q.history = model.history;
+    q.obs_dim = model.obs_dim;
+    q.obs_names = model.obs_names.clone();
+    q.validate().map_err(ExportError::Model)?;
+    Ok(q)
+}
+
+/// The windows a history controller with window `k` holds along
+/// `observations` (each `n` long; `starts[t]`: step `t` begins an episode,
+/// so its window repeats it, as `gpo_runtime::history` pads), one per step;
+/// with `k = 1`, the observations themselves.
+pub fn windows(observations: &[Vec<f32>], starts: &[bool], k: usize) -> Vec<Vec<f32>> {
+    let Some(n) = observations.first().map(Vec::len) else {
+        return Vec::new();
+    };
+    let mut w = vec![0f32; k.max(1) * n];
+    let mut out = Vec::with_capacity(observations.len());
+    for (t, o) in observations.iter().enumerate() {
+        let fresh = t == 0 || starts.get(t).copied().unwrap_or(false);
+        gpo_runtime::history::push_slice(&mut w, o, fresh);
+        out.push(w.clone());
+    }
+    out
+}
+
+/// [`quantize`] for a memoryless model; `float_sha256` names the model the
+/// document says it came from.
+fn quantize_flat(
+    model: &Model,
+    float_sha256: String,
+    observations: &[Vec<f32>],
+    source: &str,
+) -> Result<QModel> {
     let invalid = ExportError::Model;
-    model.validate().map_err(invalid)?;
     let unsupported = |field: String, reason: &str| {
         invalid(ModelError::Unsupported {
             field,
             reason: reason.into(),
         })
     };
-    if model.history.is_some() {
-        return Err(unsupported(
-            "history".into(),
-            "int8 export supports feed-forward models on the current observation; a history window is not quantised yet",
-        ));
-    }
     if observations.is_empty() {
         return Err(invalid(ModelError::InvalidValue {
             field: "calibration".into(),
@@ -275,8 +307,9 @@ pub fn quantize(model: &Model, observations: &[Vec<f32>], source: &str) -> Resul
         format: QMODEL_FORMAT.into(),
         version: QMODEL_VERSION,
         provenance: model.provenance.clone(),
-        float_sha256: model.sha256()?,
+        float_sha256,
         obs_dim: model.obs_dim,
+        history: None,
         input,
         layers,
         head,

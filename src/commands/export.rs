@@ -113,7 +113,9 @@ fn parse_box(text: &str, dim: usize) -> Result<(Vec<f32>, Vec<f32>)> {
     }
 }
 
-/// The calibration observations and what they were.
+/// The calibration inputs and what they were: observations, or for a
+/// history model the windows it holds (a log's, episode by episode; a
+/// box's, drawn over the box stacked `k` times).
 fn calibration(args: &ExportArgs, model: &Model) -> Result<(Vec<Vec<f32>>, String)> {
     if let Some(log) = &args.calibrate {
         let steps = gpo_verify::log::read_log(log)?.steps;
@@ -122,9 +124,11 @@ fn calibration(args: &ExportArgs, model: &Model) -> Result<(Vec<Vec<f32>>, Strin
             "{}: the log holds no steps to calibrate on",
             log.display()
         );
+        let starts = gpo_verify::replay::episode_starts(&steps);
         let obs: Vec<Vec<f32>> = steps.into_iter().map(|s| s.obs).collect();
         let source = format!("{} observations of {}", obs.len(), log.display());
-        return Ok((obs, source));
+        let windows = gpo_export::quantize::windows(&obs, &starts, model.window());
+        return Ok((windows, source));
     }
     let Some(text) = &args.calibrate_box else {
         anyhow::bail!(
@@ -132,11 +136,14 @@ fn calibration(args: &ExportArgs, model: &Model) -> Result<(Vec<Vec<f32>>, Strin
         );
     };
     let (low, high) = parse_box(text, model.obs_dim)?;
-    let obs = gpo_export::quantize::box_observations(&low, &high, 4000, 0);
-    Ok((
-        obs,
-        format!("box {text}: its corners and 4000 uniform draws, seed 0"),
-    ))
+    let k = model.window();
+    let obs = gpo_export::quantize::box_observations(&low.repeat(k), &high.repeat(k), 4000, 0);
+    let source = if k > 1 {
+        format!("box {text} in each of the {k} window slots: its corners (while at most 2^10) and 4000 uniform draws, seed 0")
+    } else {
+        format!("box {text}: its corners and 4000 uniform draws, seed 0")
+    };
+    Ok((obs, source))
 }
 
 /// `gpo export --quantize`: the int8 crate, and how far its actions are
@@ -153,8 +160,10 @@ fn run_quantized(
         .with_context(|| from.map_or_else(|| "quantising".into(), |p| p.display().to_string()))?;
     let generated = codegen::generate_quantized(&q, opts)?;
     codegen::write_quantized(out, &generated, args.force)?;
-    let mut fi = gpo_export::interp::Interpreter::new(model)?;
-    let mut qi = gpo_export::qinterp::QInterpreter::new(&q)?;
+    // The calibration inputs are what the layers read (windows for a
+    // history model): compare the memoryless pair over them.
+    let mut fi = gpo_export::interp::Interpreter::new(&model.windowed())?;
+    let mut qi = gpo_export::qinterp::QInterpreter::new(&q.windowed())?;
     let (mut worst, mut disagree) = (0f32, 0usize);
     for o in &obs {
         fi.reset();

@@ -129,7 +129,14 @@ fn check_firmware(core: Core, features: &[&str]) -> Vec<(String, f64)> {
         gpo_export::qmodel::QModel::load(&support::golden_dir("mlp-int8").join("qmodel.json"))
             .unwrap();
     let mut int8_interp = gpo_export::qinterp::QInterpreter::new(&int8_model).unwrap();
+    let history_int8_model =
+        gpo_export::qmodel::QModel::load(&support::golden_dir("history-int8").join("qmodel.json"))
+            .unwrap();
+    let mut history_int8_interp =
+        gpo_export::qinterp::QInterpreter::new(&history_int8_model).unwrap();
+    let mut history_int8_host = fixture_history_int8::Controller::new();
     let (mut n_mlp, mut n_gru, mut n_onnx_mlp, mut n_onnx_gru, mut n_int8) = (0, 0, 0, 0, 0);
+    let mut n_history_int8 = 0;
     for sample in &parsed.samples {
         match sample.name.as_str() {
             "mlp" => {
@@ -203,17 +210,37 @@ fn check_firmware(core: Core, features: &[&str]) -> Vec<(String, f64)> {
                 assert_eq!(firmware, interp, "mlp-int8 {sample:?}");
                 n_int8 += 1;
             }
+            "history-int8" => {
+                if sample.after_reset {
+                    history_int8_host.reset();
+                    history_int8_interp.reset();
+                }
+                let obs: [f32; fixture_history_int8::OBS_DIM] =
+                    sample.obs.clone().try_into().unwrap();
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+                let firmware = bits(&sample.action);
+                let host = bits(&history_int8_host.act(&obs));
+                let interp = bits(&history_int8_interp.act(&obs).unwrap().to_vec());
+                assert_eq!(firmware, host, "history-int8 {sample:?}");
+                assert_eq!(firmware, interp, "history-int8 {sample:?}");
+                n_history_int8 += 1;
+            }
             other => panic!("unexpected record {other}"),
         }
     }
     assert!(
-        n_mlp >= 20 && n_gru >= 20 && n_onnx_mlp >= 20 && n_onnx_gru >= 20 && n_int8 >= 20,
-        "compared {n_mlp} mlp, {n_gru} gru, {n_onnx_mlp} onnx-mlp, {n_onnx_gru} onnx-gru and {n_int8} mlp-int8 steps"
+        n_mlp >= 20
+            && n_gru >= 20
+            && n_onnx_mlp >= 20
+            && n_onnx_gru >= 20
+            && n_int8 >= 20
+            && n_history_int8 >= 20,
+        "compared {n_mlp} mlp, {n_gru} gru, {n_onnx_mlp} onnx-mlp, {n_onnx_gru} onnx-gru, {n_int8} mlp-int8 and {n_history_int8} history-int8 steps"
     );
     assert_eq!(
         parsed.samples.iter().filter(|s| s.after_reset).count(),
-        6,
-        "each gru is reset every 8 of its 24 steps"
+        9,
+        "each gru and the history-int8 are reset every 8 of their 24 steps"
     );
 
     // 2. Instructions per inference, from SysTick calibrated in the same run.
@@ -243,6 +270,14 @@ fn check_firmware(core: Core, features: &[&str]) -> Vec<(String, f64)> {
         f32_mlp / int8,
         fixture_mlp_int8::WEIGHT_BYTES,
         fixture_mlp::WEIGHT_BYTES,
+    );
+    let history_int8 = parsed.instructions("history-int8").expect("timing line");
+    let history_int8_stack = parsed.stack("history-int8").expect("stack line");
+    figures += &format!(
+        "history-int8: {history_int8:.0} instructions per inference, {} MACs, {:.2} instructions per MAC; stack high-water mark {history_int8_stack} B; flash for parameters {} B\n",
+        fixture_history_int8::MACS,
+        history_int8 / fixture_history_int8::MACS as f64,
+        fixture_history_int8::WEIGHT_BYTES,
     );
     // Thumb-1's eight low registers make the M0 spill the block's accumulators.
     let int8_max = if core == Core::M0 { 16.0 } else { 8.0 };

@@ -52,6 +52,11 @@ static MLP_INT8: LazyLock<gpo_export::qmodel::QModel> = LazyLock::new(|| {
     gpo_export::qmodel::QModel::load(&support::golden_dir("mlp-int8").join("qmodel.json")).unwrap()
 });
 
+static HISTORY_INT8: LazyLock<gpo_export::qmodel::QModel> = LazyLock::new(|| {
+    gpo_export::qmodel::QModel::load(&support::golden_dir("history-int8").join("qmodel.json"))
+        .unwrap()
+});
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 10_000, failure_persistence: None, ..ProptestConfig::default() })]
 
@@ -67,6 +72,28 @@ proptest! {
         prop_assert_eq!(generated.map(f32::to_bits).to_vec(), interpreted.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
         for (k, a) in generated.iter().enumerate() {
             prop_assert!((fixture_mlp_int8::ACTION_LOW[k]..=fixture_mlp_int8::ACTION_HIGH[k]).contains(a));
+        }
+    }
+
+    /// The same for a history controller, over episodes: the window fills
+    /// at the first step after a reset and shifts after.
+    #[test]
+    fn history_int8_generated_equals_quantized_interpreter_bitwise(
+        steps in prop::collection::vec(
+            (prop::array::uniform2(prop_oneof![9 => value(), 1 => Just(f32::NAN)]), prop::bool::weighted(0.2)),
+            1..24,
+        )
+    ) {
+        let mut interp = gpo_export::qinterp::QInterpreter::new(&HISTORY_INT8).unwrap();
+        let mut ctrl = fixture_history_int8::Controller::new();
+        for (obs, reset) in &steps {
+            if *reset {
+                interp.reset();
+                ctrl.reset();
+            }
+            let generated = ctrl.act(obs);
+            let Action::Continuous(interpreted) = interp.act(obs).unwrap() else { panic!("continuous head") };
+            prop_assert_eq!(generated.map(f32::to_bits).to_vec(), interpreted.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
         }
     }
 

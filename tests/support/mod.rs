@@ -266,6 +266,22 @@ pub fn quantized_mlp() -> gpo_export::qmodel::QModel {
     .unwrap()
 }
 
+/// The golden history controller (`fixtures/golden/history/model.json`, a
+/// window of 3 observations of 2) quantised to int8 with scales calibrated
+/// on windows from `[−4, 4]^2` in every slot (the stacked box's corners and
+/// 4000 uniform draws, seed 1): `fixtures/golden/history-int8`.
+pub fn quantized_history() -> gpo_export::qmodel::QModel {
+    let model = gpo_export::model::Model::load(&golden_dir("history").join("model.json")).unwrap();
+    let d = model.input_dim();
+    let obs = gpo_export::quantize::box_observations(&vec![-4.0; d], &vec![4.0; d], 4000, 1);
+    gpo_export::quantize::quantize(
+        &model,
+        &obs,
+        "box [-4, 4]^2 in each of the 3 window slots: corners and 4000 uniform draws, seed 1",
+    )
+    .unwrap()
+}
+
 /// Every file under `dir`, as relative paths, sorted.
 pub fn list_files(dir: &Path) -> Vec<PathBuf> {
     fn walk(base: &Path, dir: &Path, out: &mut Vec<PathBuf>) {

@@ -25,7 +25,8 @@ pub struct GeneratedQuantCrate {
     pub weight_bytes: usize,
     /// Multiply-accumulates per call.
     pub macs: usize,
-    /// Bytes of activation buffers on the stack (int8, the two widest live).
+    /// Bytes of RAM: activation buffers on the stack (int8, the two widest
+    /// live) and a history controller's f32 window.
     pub ram_bytes: usize,
 }
 
@@ -72,7 +73,8 @@ pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<Generated
     let p = &q.provenance;
 
     // Widths through the layers, and the MACs.
-    let mut width = q.obs_dim;
+    let input_dim = q.input_dim();
+    let mut width = input_dim;
     let mut widths = vec![width];
     let mut macs = 0;
     for l in &q.layers {
@@ -85,7 +87,8 @@ pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<Generated
     let ram_bytes = {
         let mut w = widths.clone();
         w.sort_unstable();
-        w.iter().rev().take(2).sum::<usize>()
+        // A history controller also keeps its f32 window.
+        w.iter().rev().take(2).sum::<usize>() + q.history.map_or(0, |_| input_dim * 4)
     };
 
     // weights.rs
@@ -100,15 +103,15 @@ pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<Generated
         "\n/// Observation → int8: `round(x·INPUT_A + INPUT_C)` per entry (scale {:?} per step).",
         q.input.scale
     );
-    let _ = write!(w, "pub static INPUT_A: [f32; {}] = ", q.obs_dim);
+    let _ = write!(w, "pub static INPUT_A: [f32; {input_dim}] = ");
     floats(&mut w, &q.input.a, 0);
     w.push_str(";\n");
     let _ = writeln!(w, "\n/// Offsets of the input quantisation.");
-    let _ = write!(w, "pub static INPUT_C: [f32; {}] = ", q.obs_dim);
+    let _ = write!(w, "pub static INPUT_C: [f32; {input_dim}] = ");
     floats(&mut w, &q.input.c, 0);
     w.push_str(";\n");
     let (mut dense_n, mut table_n) = (0, 0);
-    let mut width = q.obs_dim;
+    let mut width = input_dim;
     for (k, l) in q.layers.iter().enumerate() {
         match l {
             QLayer::Dense {
@@ -218,6 +221,9 @@ pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<Generated
         "argmax_i8"
     });
     uses.sort_unstable();
+    if q.history.is_some() {
+        l.push_str("use gpo_runtime::history::Window;\n");
+    }
     let _ = writeln!(l, "use gpo_runtime::quant::{{{}}};", uses.join(", "));
     l.push_str("use gpo_runtime::Policy;\n\n#[rustfmt::skip]\nmod weights;\n\n");
     let _ = writeln!(
@@ -225,6 +231,12 @@ pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<Generated
         "/// Observation length.\npub const OBS_DIM: usize = {};\n",
         q.obs_dim
     );
+    if let Some(k) = q.history {
+        let _ = writeln!(
+            l,
+            "/// Observations the controller's window holds (it acts on the last `HISTORY`).\npub const HISTORY: usize = {k};\n\n/// Width of the network's input, `HISTORY · OBS_DIM`.\npub const INPUT_DIM: usize = {input_dim};\n"
+        );
+    }
     if continuous {
         let _ = writeln!(
             l,
@@ -246,7 +258,7 @@ pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<Generated
     );
     let _ = writeln!(
         l,
-        "/// Bytes of RAM for activation buffers.\npub const RAM_BYTES: usize = {ram_bytes};\n"
+        "/// Bytes of RAM for activation buffers and the observation window.\npub const RAM_BYTES: usize = {ram_bytes};\n"
     );
     let _ = writeln!(l, "/// Multiply-accumulates per inference (int8 × int8 → int32).\npub const MACS: usize = {macs};\n");
     if limited {
@@ -259,16 +271,27 @@ pub fn generate_quantized(q: &QModel, opts: &CodegenOptions) -> Result<Generated
     if !q.action_names.is_empty() {
         l.push_str("/// What each action entry drives.\npub use weights::ACTION_NAMES;\n\n");
     }
-    l.push_str("/// The quantised learner. `Controller::new()` is `const`, so it can live in a `static`.\n#[derive(Debug, Clone, Default)]\npub struct Controller {}\n\nimpl Controller {\n    /// A controller ready for its first step.\n    pub const fn new() -> Self {\n        Self {}\n    }\n}\n\n");
+    if q.history.is_some() {
+        l.push_str("/// The quantised learner. `Controller::new()` is `const`, so it can live in a `static`.\n#[derive(Debug, Clone, Default)]\npub struct Controller {\n    /// The last `HISTORY` raw observations, oldest first (`[INPUT_DIM]`); the first `act` after `new` or `reset` fills every slot.\n    window: Window<INPUT_DIM>,\n}\n\nimpl Controller {\n    /// A controller ready for its first step.\n    pub const fn new() -> Self {\n        Self {\n            window: Window::new(),\n        }\n    }\n\n    /// The observation window as the last `act` left it (`[INPUT_DIM]`, oldest first).\n    pub const fn window(&self) -> &[f32; INPUT_DIM] {\n        &self.window.values\n    }\n}\n\n");
+    } else {
+        l.push_str("/// The quantised learner. `Controller::new()` is `const`, so it can live in a `static`.\n#[derive(Debug, Clone, Default)]\npub struct Controller {}\n\nimpl Controller {\n    /// A controller ready for its first step.\n    pub const fn new() -> Self {\n        Self {}\n    }\n}\n\n");
+    }
     l.push_str("impl Policy<OBS_DIM> for Controller {\n");
     if continuous {
         l.push_str("    /// Action: read from the head's table, always inside the limits.\n    type Action = [f32; ACTION_DIM];\n");
     } else {
         l.push_str("    /// Action: the index of the largest int8 logit, lowest on ties.\n    type Action = usize;\n");
     }
-    l.push_str("    /// Feed-forward: nothing to reset.\n    fn reset(&mut self) {}\n");
-    l.push_str("    fn act(&mut self, obs: &[f32; OBS_DIM]) -> Self::Action {\n");
-    l.push_str("        let mut x = [0i8; OBS_DIM];\n        let inputs = obs.iter().zip(&weights::INPUT_A).zip(&weights::INPUT_C);\n        for (q, ((o, a), c)) in x.iter_mut().zip(inputs) {\n            *q = quantize_input(*o, *a, *c);\n        }\n");
+    if q.history.is_some() {
+        l.push_str("    /// Empties the observation window; call at every episode start.\n    fn reset(&mut self) {\n        self.window.reset();\n    }\n");
+        l.push_str("    fn act(&mut self, obs: &[f32; OBS_DIM]) -> Self::Action {\n");
+        l.push_str("        self.window.push(obs);\n        let mut x = [0i8; INPUT_DIM];\n        let window = &self.window.values;\n        let inputs = window.iter().zip(&weights::INPUT_A).zip(&weights::INPUT_C);\n");
+    } else {
+        l.push_str("    /// Feed-forward: nothing to reset.\n    fn reset(&mut self) {}\n");
+        l.push_str("    fn act(&mut self, obs: &[f32; OBS_DIM]) -> Self::Action {\n");
+        l.push_str("        let mut x = [0i8; OBS_DIM];\n        let inputs = obs.iter().zip(&weights::INPUT_A).zip(&weights::INPUT_C);\n");
+    }
+    l.push_str("        for (q, ((o, a), c)) in x.iter_mut().zip(inputs) {\n            *q = quantize_input(*o, *a, *c);\n        }\n");
     let (mut cur, mut dn, mut tn) = ("x".to_string(), 0, 0);
     for (k, layer) in q.layers.iter().enumerate() {
         match layer {

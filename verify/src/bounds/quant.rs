@@ -112,6 +112,9 @@ pub fn check(
         &Goal::Within(p.epsilon.clone()),
         opts,
     )?;
+    // A history pair's witness is a whole window: re-run it on the pair
+    // over the window.
+    let (model, q) = (&model.windowed(), &q.windowed());
     let broken = e.found.iter().zip(&p.epsilon).position(|(f, eps)| f > eps);
     let status = if let Some(k) = broken {
         // Re-run on fresh interpreters: the pair the certificate reports.
@@ -217,24 +220,25 @@ pub fn check_pair(
             model.head.input_dim()
         )));
     }
-    if model.history.is_some()
-        || Net::from_model(model)
-            .segments
-            .iter()
-            .any(|s| matches!(s, Segment::Gru(_)))
+    if model.history != q.history {
+        return Err(unsupported(format!(
+            "the float model's window holds {} observations, the quantised model's {}",
+            model.window(),
+            q.window()
+        )));
+    }
+    if Net::from_model(model)
+        .segments
+        .iter()
+        .any(|s| matches!(s, Segment::Gru(_)))
     {
         return Err(unsupported(
-            "the float model is recurrent or windowed: int8 export is for feed-forward controllers"
-                .into(),
+            "the float model is recurrent: int8 export is for feed-forward controllers".into(),
         ));
     }
     super::property::check_box(name, low, high, model, "")?;
-    if low.len() != model.obs_dim {
-        return Err(unsupported(
-            "a window box does not apply to a feed-forward model".into(),
-        ));
-    }
-    for i in 0..model.obs_dim {
+    let (low, high) = (window_box(model, low), window_box(model, high));
+    for i in 0..q.input_dim() {
         let (a, c) = (f64::from(q.input.a[i]), f64::from(q.input.c[i]));
         // round_to_i8 saturates past ±127.5: the calibrated range ends there.
         let ends = [low[i] * a + c, high[i] * a + c];
@@ -251,6 +255,16 @@ pub fn check_pair(
         }
     }
     Ok(())
+}
+
+/// A side of a box for `model`'s layers: a history model's per-step side
+/// (`obs_dim` entries) repeated over its window, oldest slot first (as
+/// [`super::stacked`] does); a window side or a memoryless model's as it is.
+fn window_box(model: &Model, side: &[f64]) -> Vec<f64> {
+    match model.history {
+        Some(k) if side.len() == model.obs_dim => side.repeat(k),
+        _ => side.to_vec(),
+    }
 }
 
 /// The smallest box holding every observation (`n` entries each; `±∞`
@@ -624,16 +638,22 @@ impl Search<'_> {
 }
 
 /// The certified `|a_q − a_f|` over the box of `obs` (a calibration set or a
-/// log), searched for `seconds` towards a bound within 2× of the largest
-/// difference found: what `gpo export --quantize` prints and what
-/// `gpo verify replay --quantized` takes as its default tolerance.
+/// log: observations, or a history model's windows), searched for `seconds`
+/// towards a bound within 2× of the largest difference found: what
+/// `gpo export --quantize` prints and what `gpo verify replay --quantized`
+/// takes as its default tolerance.
 pub fn observed_epsilon<'a>(
     model: &Model,
     q: &QModel,
     obs: impl IntoIterator<Item = &'a [f32]>,
     seconds: f64,
 ) -> crate::Result<Epsilon> {
-    let (low, high) = observed_box(obs, model.obs_dim);
+    let obs: Vec<&[f32]> = obs.into_iter().collect();
+    let n = match obs.first() {
+        Some(o) if o.len() == model.input_dim() => model.input_dim(),
+        _ => model.obs_dim,
+    };
+    let (low, high) = observed_box(obs, n);
     let opts = Options {
         time_limit_s: seconds,
         max_branches: usize::MAX,
@@ -657,6 +677,11 @@ pub fn epsilon(
 ) -> crate::Result<Epsilon> {
     model.validate()?;
     check_pair("quantisation", model, q, low, high)?;
+    // A history pair is bounded as the memoryless pair over its window on
+    // the stacked box (every window it holds is made of the box's
+    // observations); witnesses are windows.
+    let (low, high) = (&window_box(model, low)[..], &window_box(model, high)[..]);
+    let (model, q) = (&model.windowed(), &q.windowed());
     let target = 1.0;
     let start = Instant::now();
     let n_act = model.head.input_dim();

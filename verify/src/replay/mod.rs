@@ -156,10 +156,13 @@ impl Controller for QuantizedController {
     fn model_sha256(&self) -> Option<String> {
         Some(self.float_sha256.clone())
     }
-    /// Stateless (feed-forward): no reset at episode starts is needed, but
-    /// the steps are split over the cores as for the float interpreter.
+    /// Episodes run in parallel, each from a reset state (a history
+    /// controller's window refills at each episode's first step).
     fn run(&mut self, obs: &[&[f32]], starts: &[bool]) -> Result<Vec<Vec<f32>>, ReplayError> {
-        run_split(&self.interp, obs, starts, |interp, o, _| {
+        run_split(&self.interp, obs, starts, |interp, o, start| {
+            if start {
+                interp.reset();
+            }
             interp
                 .act(o)
                 .map(gpo_export::interp::Action::into_vec)

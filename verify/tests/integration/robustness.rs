@@ -117,3 +117,66 @@ fn int8_epsilon_of_the_fixture_controllers() {
         }
     }
 }
+
+/// A history controller's ε is certified over the stacked box, and holds
+/// for the stateful pair along episodes whose observations stay in the
+/// per-step box (every window they fill is inside the stacked box).
+#[test]
+fn int8_epsilon_of_a_history_controller_holds_along_episodes() {
+    use gpo_export::interp::{Action, Interpreter};
+    use gpo_export::qinterp::QInterpreter;
+    use gpo_export::qmodel::QModel;
+    use gpo_verify::bounds::quant::{epsilon, Goal};
+    use rand::{Rng, SeedableRng};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let m = fixture("fixtures/golden/history/model.json");
+    let q = QModel::load(&root.join("fixtures/golden/history-int8/qmodel.json")).unwrap();
+    assert_eq!((m.history, q.history), (Some(3), Some(3)));
+    let (low, high) = (vec![-1.0; m.obs_dim], vec![1.0; m.obs_dim]);
+    let opts = Options {
+        time_limit_s: 2.0,
+        max_branches: 10_000_000,
+        ..Options::default()
+    };
+    let e = epsilon(&m, &q, &low, &high, &Goal::Ratio(2.0), &opts).unwrap();
+    assert!(e.epsilon.iter().all(|v| v.is_finite()), "{e:?}");
+    // Witnesses are whole windows.
+    assert!(e.at.iter().all(|w| w.len() == m.input_dim()), "{:?}", e.at);
+    let (mut fi, mut qi) = (
+        Interpreter::new(&m).unwrap(),
+        QInterpreter::new(&q).unwrap(),
+    );
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let mut worst = 0f64;
+    for _ in 0..300 {
+        fi.reset();
+        qi.reset();
+        for _ in 0..8 {
+            let o: Vec<f32> = (0..m.obs_dim)
+                .map(|_| rng.gen_range(-1.0f32..=1.0))
+                .collect();
+            let (Action::Continuous(a), Action::Continuous(b)) =
+                (fi.act(&o).unwrap(), qi.act(&o).unwrap())
+            else {
+                panic!("continuous head")
+            };
+            for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+                let d = f64::from((x - y).abs());
+                worst = worst.max(d);
+                assert!(
+                    d <= e.epsilon[k],
+                    "|{x} - {y}| = {d} above the certified {:?}",
+                    e.epsilon
+                );
+            }
+        }
+    }
+    println!(
+        "history-int8 over [-1, 1]^2: ε {:?}, largest along episodes {worst:e}",
+        e.epsilon
+    );
+    // A box outside the calibrated range is refused by slot.
+    let wide = vec![100.0; m.obs_dim];
+    let err = epsilon(&m, &q, &low, &wide, &Goal::Ratio(2.0), &opts).unwrap_err();
+    assert!(err.to_string().contains("obs box ["), "{err}");
+}
