@@ -564,3 +564,86 @@ fn a_config_file_names_the_pipelines_task_unless_the_command_line_does() {
         (Some("tigerdoor-alt"), Some("ppo"))
     );
 }
+
+/// `--quantize int8`: the int8 controller is calibrated on the certified
+/// box, its distance from the f32 one certified there (never below what the
+/// search measured), the log replayed within that bound, and on the M3 its
+/// actions are the host's bits, in far fewer instructions than soft float.
+#[test]
+fn quantized_pipeline_certifies_replays_and_runs_the_int8_controller_on_the_m3() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("q");
+    // A bad budget is refused before anything is trained or written.
+    let (code, _, err) = gpo(&[
+        "pipeline",
+        "--quantize",
+        "int8",
+        "--epsilon-budget",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0);
+    assert!(err.contains("--epsilon-budget"), "{err}");
+    assert!(!out.exists());
+    let (code, stdout, err) = gpo(&[
+        "pipeline",
+        "--steps",
+        "20000",
+        "--episodes",
+        "2",
+        "--quantize",
+        "int8",
+        "--epsilon-budget",
+        "2",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{err}");
+    let result = pipeline_json(&out);
+    for s in ["quantize", "replay-int8"] {
+        assert_eq!(status(&result, s), "passed", "{s}: {}", stage(&result, s));
+    }
+    let q = gpo_export::qmodel::QModel::load(&out.join("controller-int8/qmodel.json")).unwrap();
+    let model = gpo_export::model::Model::load(&out.join("controller/model.json")).unwrap();
+    assert_eq!(q.float_sha256, model.sha256().unwrap());
+    assert_eq!(q.history, model.history);
+    let lib = std::fs::read_to_string(out.join("controller-int8/src/lib.rs")).unwrap();
+    assert!(lib.contains("self.window.reset();"), "{lib}");
+    let f = &result["int8"];
+    let (eps, found) = (&f["epsilon"][0], &f["found"][0]);
+    assert!(
+        eps.as_f64().unwrap() >= found.as_f64().unwrap(),
+        "ε {eps} below the found {found}"
+    );
+    assert!(found.as_f64().unwrap() > 0.0, "{f}");
+    let replay = &f["replay"];
+    assert_eq!(replay[0], true, "{replay}");
+    assert!(replay[2].as_f64().unwrap() <= eps.as_f64().unwrap(), "{f}");
+    assert!(
+        f["weight_bytes"].as_u64().unwrap() * 2 < f["float_weight_bytes"].as_u64().unwrap(),
+        "{f}"
+    );
+    if support::firmware_available_for(gpo_verify::firmware::Core::M3) {
+        assert_eq!(
+            status(&result, "firmware-m3"),
+            "passed",
+            "{}",
+            stage(&result, "firmware-m3")
+        );
+        let (int8, float) = (&f["firmware_m3"], &f["float_firmware_m3"]);
+        assert_eq!(
+            (&int8["core"], &int8["mismatches"]),
+            (&"M3".into(), &0.into())
+        );
+        assert!(int8["compared"].as_u64().unwrap() >= 32, "{int8}");
+        assert!(int8["panic_symbols"].as_array().unwrap().is_empty());
+        assert_eq!(float["mismatches"], 0);
+        let ratio =
+            float["instructions"].as_f64().unwrap() / int8["instructions"].as_f64().unwrap();
+        assert!(ratio >= 5.0, "soft-float f32 / int8 instructions {ratio}");
+    } else {
+        assert_eq!(status(&result, "firmware-m3"), "skipped");
+    }
+}

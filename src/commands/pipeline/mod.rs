@@ -17,6 +17,7 @@
 //! ```
 
 mod firmware;
+mod int8;
 mod report;
 
 use std::path::{Path, PathBuf};
@@ -37,6 +38,7 @@ use gpo_train::env::physics::{cartpole, Level};
 use gpo_verify::bounds::certificate::Certificate;
 use gpo_verify::bounds::derive::Derivation;
 use gpo_verify::bounds::{certify, spec, Status};
+use gpo_verify::firmware::Core;
 use gpo_verify::log::read_log;
 use gpo_verify::replay::harness::CrateController;
 use gpo_verify::replay::{replay, Controller, InterpreterController, Tolerance};
@@ -115,6 +117,21 @@ pub struct PipelineArgs {
     /// Skip the Cortex-M4F stage even if the target and QEMU are installed.
     #[arg(long)]
     no_firmware: bool,
+    /// Also make an integer controller (`gpo export --quantize`) calibrated on the
+    /// certified box, certify how far its actions can be from the f32 ones there, replay
+    /// the log within that bound, and run it on the FPU-less Cortex-M3 in QEMU (beside
+    /// the f32 crate in soft float).
+    #[arg(long, value_enum, value_name = "KIND")]
+    quantize: Option<super::export::Quantize>,
+    /// With --quantize: seconds to spend certifying the int8-vs-f32 bound (any budget
+    /// gives a sound bound; a longer one a tighter bound).
+    #[arg(
+        long,
+        value_name = "SECS",
+        default_value_t = 10.0,
+        requires = "quantize"
+    )]
+    epsilon_budget: f64,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -191,6 +208,8 @@ pub struct PipelineResult {
     pub replay_crate: Option<(bool, usize, f64)>,
     /// Firmware figures.
     pub firmware: Option<firmware::FirmwareFigures>,
+    /// With `--quantize int8`: the int8 controller's figures.
+    pub int8: Option<int8::Int8Figures>,
     /// Observation box certified over: low, high.
     pub obs_box: Option<(Vec<f64>, Vec<f64>)>,
     /// Proven ranges.
@@ -290,6 +309,12 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
+    if !(args.epsilon_budget.is_finite() && args.epsilon_budget > 0.0) {
+        bail!(
+            "--epsilon-budget must be seconds > 0, got {}",
+            args.epsilon_budget
+        );
+    }
     let out = absolute(&args.out)?;
     // Fail on a bad task, algorithm or config before touching the directory.
     let fresh = if args.resume {
@@ -320,7 +345,7 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
     let task = trainer.cfg.task.clone();
     let mut stages = Stages {
         done: vec![],
-        total: 8,
+        total: if args.quantize.is_some() { 11 } else { 8 },
     };
     let mut result = PipelineResult {
         task: task.clone(),
@@ -334,6 +359,7 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
         replay_model: None,
         replay_crate: None,
         firmware: None,
+        int8: None,
         obs_box: None,
         certified: vec![],
         stages: vec![],
@@ -469,16 +495,20 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
     // 7. Firmware.
     stages.begin("build the Cortex-M4F firmware and run it in QEMU");
     let t = Instant::now();
-    let status = match (args.no_firmware, firmware::available()) {
+    let status = match (args.no_firmware, firmware::available(Core::M4F)) {
         (true, _) => StageStatus::Skipped("--no-firmware".into()),
         (false, Err(e)) => StageStatus::Skipped(e.to_string()),
         (false, Ok(qemu)) => {
             match firmware::run(
-                &out.join("firmware"),
-                &controller_dir,
-                &crate_name,
+                &firmware::Run {
+                    dir: &out.join("firmware"),
+                    controller: &controller_dir,
+                    name: &crate_name,
+                    core: Core::M4F,
+                    macs,
+                },
                 &log.steps,
-                macs,
+                |_, s| Ok(s.action.clone()),
                 qemu,
             ) {
                 Ok(f) => {
@@ -523,6 +553,19 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
     let status = certify_stage(args, &out, &model, (&task, noise), &mut result)?;
     stages.end("certify", t, status);
 
+    if args.quantize.is_some() {
+        int8_stages(
+            args,
+            &out,
+            &model,
+            (&controller_dir, &crate_name),
+            macs,
+            (&log_path, &log.steps),
+            &mut stages,
+            &mut result,
+        )?;
+    }
+
     result.stages = stages.done;
     result.seconds = wall.elapsed().as_secs_f64();
     let json = serde_json::to_string_pretty(&result)? + "\n";
@@ -540,6 +583,64 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
     } else {
         ExitCode::from(1)
     })
+}
+
+/// Stages 9–11 (`--quantize int8`): quantise over the certified box (the
+/// logged box plus the margin, as the spec's), certify `ε`, replay the log
+/// within it, and run the int8 and the f32 crate on the Cortex-M3.
+#[allow(clippy::too_many_arguments)]
+fn int8_stages(
+    args: &PipelineArgs,
+    out: &Path,
+    model: &gpo_export::model::Model,
+    (controller_dir, crate_name): (&Path, &str),
+    macs: usize,
+    (log_path, steps): (&Path, &[gpo_verify::log::Step]),
+    stages: &mut Stages,
+    result: &mut PipelineResult,
+) -> Result<()> {
+    stages.begin("quantise to int8 over the certified box and certify |int8 - f32| there");
+    let t = Instant::now();
+    let (low, high) = match &result.obs_box {
+        Some((l, h)) if l.len() == model.obs_dim => (l.clone(), h.clone()),
+        _ => {
+            let obs = steps.iter().map(|s| s.obs.as_slice());
+            let (mut l, mut h) = gpo_verify::bounds::quant::observed_box(obs, model.obs_dim);
+            gpo_verify::bounds::spec::widen(&mut l, &mut h, args.margin);
+            (l, h)
+        }
+    };
+    let int8_name = format!("{crate_name}-int8");
+    let (q, mut figures, status) =
+        int8::quantize(out, model, (&low, &high), args.epsilon_budget, &int8_name)?;
+    stages.end("quantize", t, status);
+
+    stages.begin("replay the log through the int8 controller within the certified bound");
+    let t = Instant::now();
+    let status = int8::replay_stage(out, log_path, steps, &model.sha256()?, &q, &mut figures)?;
+    stages.end("replay-int8", t, status);
+
+    stages
+        .begin("build the int8 and the f32 crate for the Cortex-M3 (no FPU) and run them in QEMU");
+    let t = Instant::now();
+    let status = match (args.no_firmware, firmware::available(Core::M3)) {
+        (true, _) => StageStatus::Skipped("--no-firmware".into()),
+        (false, Err(e)) => StageStatus::Skipped(e.to_string()),
+        (false, Ok(qemu)) => int8::firmware_stage(
+            out,
+            (controller_dir, crate_name),
+            &int8_name,
+            macs,
+            steps,
+            &q,
+            &mut figures,
+            qemu,
+        )
+        .unwrap_or_else(|e| StageStatus::Failed(format!("{e:#}"))),
+    };
+    stages.end("firmware-m3", t, status);
+    result.int8 = Some(figures);
+    Ok(())
 }
 
 /// Writes `spec.toml` (actuator limits from the task, the logged box plus

@@ -144,6 +144,74 @@ pub fn summary_table(r: &PipelineResult) -> String {
             rows.push(("certificate".into(), format!("skipped: {why}")));
         }
     }
+    if let Some(q) = &r.int8 {
+        rows.push((
+            "int8 controller (`--quantize int8`)".into(),
+            format!(
+                "flash for parameters {} B ({:.2}x the f32 crate's {} B), RAM {} B, {} MACs",
+                q.weight_bytes,
+                q.weight_bytes as f64 / q.float_weight_bytes.max(1) as f64,
+                q.float_weight_bytes,
+                q.ram_bytes,
+                q.macs
+            ),
+        ));
+        if !q.epsilon.is_empty() {
+            let v = |x: &[f64]| {
+                x.iter()
+                    .map(|e| format!("{e:.3e}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            rows.push((
+                "certified \\|int8 − f32\\| over the box".into(),
+                format!(
+                    "[{}] per action (largest found [{}]; {:.1} s{})",
+                    v(&q.epsilon),
+                    v(&q.found),
+                    q.epsilon_seconds,
+                    if q.within_2x {
+                        ", within 2x"
+                    } else {
+                        ", the budget ended before 2x"
+                    }
+                ),
+            ));
+        }
+        if let Some((ok, n, e)) = q.replay {
+            rows.push((
+                "replay through the int8 controller".into(),
+                format!(
+                    "{} over {n} steps, largest \\|int8 − logged f32\\| {e:.3e}",
+                    if ok {
+                        "within the certified bound"
+                    } else {
+                        "FAILED"
+                    }
+                ),
+            ));
+        }
+        if let Some(f) = &q.firmware_m3 {
+            let soft = q.float_firmware_m3.as_ref().map_or(String::new(), |s| {
+                format!(
+                    "; the f32 crate in soft float: {:.0} ({:.1}x)",
+                    s.instructions,
+                    s.instructions / f.instructions.max(1.0)
+                )
+            });
+            rows.push((
+                "Cortex-M3 firmware, no FPU (QEMU mps2-an385)".into(),
+                format!(
+                    "int8: {}/{} actions bit-identical to the host's; {:.0} instructions per act ({:.2} per MAC){soft}; {} panic symbols",
+                    f.compared - f.mismatches.min(f.compared),
+                    f.compared,
+                    f.instructions,
+                    f.instructions_per_mac,
+                    f.panic_symbols.len()
+                ),
+            ));
+        }
+    }
     let mut t = String::from("| | |\n|---|---|\n");
     for (k, v) in rows {
         let _ = writeln!(t, "| {k} | {v} |");
@@ -271,7 +339,9 @@ pub fn write(out: &Path, r: &PipelineResult, steps: &[Step], table: &str) -> Res
         | `controller/` | the `no_std` crate to link into firmware | `cargo build` there; docs/firmware.md |\n\
         | `rollout.mcap` | the bit-exact reference log | `gpo verify replay --log rollout.mcap --crate controller` |\n\
         | `spec.toml`, `certificate.json` | the certified properties | `gpo verify bounds --model controller/model.json --spec spec.toml` |\n\
-        | `firmware/` | Cortex-M4F firmware, `qemu-output.txt` | `cargo run --release` there |\n";
+        | `firmware/` | Cortex-M4F firmware, `qemu-output.txt` | `cargo run --release` there |\n\
+        | `controller-int8/`, `replay-int8.json` | with `--quantize int8`: the integer crate and its replay | `gpo verify replay --log rollout.mcap --model controller/model.json --quantized controller-int8/qmodel.json` |\n\
+        | `firmware-m3-int8/`, `firmware-m3-f32/` | with `--quantize int8`: both crates on the Cortex-M3 | docs/firmware.md |\n";
     let path = out.join("report.md");
     std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
     Ok(())

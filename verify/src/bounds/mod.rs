@@ -132,7 +132,7 @@ pub(crate) fn f32_step(x: f32, up: bool) -> f32 {
 }
 
 /// The largest f32 ≤ `x` and the smallest f32 ≥ `y`.
-fn f32_outward(x: f64, y: f64) -> (f32, f32) {
+pub fn f32_outward(x: f64, y: f64) -> (f32, f32) {
     let mut a = x as f32;
     if f64::from(a) > x {
         a = f32_step(a, false);

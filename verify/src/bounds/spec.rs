@@ -533,11 +533,7 @@ fn resolve_box(
                     h[j] = h[j].max(f64::from(*v));
                 }
             }
-            for j in 0..d {
-                let pad = margin * (h[j] - l[j]).max(1e-3 * l[j].abs().max(h[j].abs()).max(1.0));
-                l[j] -= pad;
-                h[j] += pad;
-            }
+            widen(&mut l, &mut h, margin);
             (l, h)
         }
         (_, _, Some(_)) => {
@@ -584,4 +580,15 @@ fn resolve_box(
         ));
     }
     Ok((obs_low, obs_high))
+}
+
+/// Widens the box `[low, high]` by `margin` of each side's range on both
+/// sides (a range of zero counts as 10⁻³ of the entry's magnitude, at
+/// least 10⁻³): how `box_from_log` and `margin` make a spec's box.
+pub fn widen(low: &mut [f64], high: &mut [f64], margin: f64) {
+    for (l, h) in low.iter_mut().zip(high.iter_mut()) {
+        let pad = margin * (*h - *l).max(1e-3 * l.abs().max(h.abs()).max(1.0));
+        *l -= pad;
+        *h += pad;
+    }
 }
