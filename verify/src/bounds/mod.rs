@@ -25,6 +25,7 @@ pub mod lp;
 pub mod net;
 pub mod outcome;
 mod property;
+pub mod qdiff;
 pub mod quant;
 pub mod query;
 pub mod relax;

@@ -9,8 +9,11 @@
 //! multiplier; saturation) except the tables, whose range over an interval
 //! of codes is read off directly. The float controller is bounded over the
 //! same region by the methods of [`super`] (sound for its f32 arithmetic,
-//! head included). A region's bound on `|a_q − a_f|` is then
-//! `max(hi_q − lo_f, hi_f − lo_q)`.
+//! head included). A region's bound on `|a_q − a_f|` is the smaller of
+//! `max(hi_q − lo_f, hi_f − lo_q)` and the joint bound of [`super::qdiff`],
+//! which carries the difference itself through the layers (an affine form
+//! in the roundings), so it shrinks with the quantisation error instead of
+//! staying at the width of the action's range.
 //!
 //! Branch and bound splits the region with the largest bound relative to
 //! the largest difference found so far, at the boundary between two input
@@ -284,6 +287,10 @@ pub fn observed_box<'a>(
     (low, high)
 }
 
+/// Regions of at most this many cells (input code combinations) get the
+/// separate bound only.
+const JOINT_MIN_CELLS: f64 = 64.0;
+
 /// The int8 input code of `x` for entry `i`.
 fn code(q: &QModel, i: usize, x: f32) -> i8 {
     quantize_input(x, q.input.a[i], q.input.c[i])
@@ -405,6 +412,8 @@ struct Search<'a> {
     opts: Options,
     float: Interpreter,
     int8: QInterpreter,
+    /// The joint difference bound ([`super::qdiff`]), where the pair's shape allows it.
+    joint: Option<super::qdiff::Joint>,
     found: Vec<f64>,
     at: Vec<Vec<f32>>,
     regions: usize,
@@ -522,6 +531,24 @@ impl Search<'_> {
                     up(*qh, fl).max(up(fh, *ql)).max(0.0)
                 })
                 .collect()
+        };
+        // Both bounds are sound: keep the smaller, per action (NaN: unknown).
+        // The joint one costs several times the separate one: it is computed
+        // only where the separate one leaves the region short of the goal and
+        // the region is more than a few cells (there splitting down to
+        // cells, where the int8 side is exact, is cheaper).
+        let cells: f64 = codes
+            .iter()
+            .map(|c| f64::from(i16::from(c[1]) - i16::from(c[0]) + 1))
+            .product();
+        let short = self.score(&bound) > 1.0 && cells > JOINT_MIN_CELLS;
+        let bound = match &self.joint {
+            Some(j) if short => bound
+                .iter()
+                .zip(j.bound(&region))
+                .map(|(a, b)| if a.is_nan() || b < *a { b } else { *a })
+                .collect(),
+            _ => bound,
         };
         let score = self.score(&bound);
         Region {
@@ -697,6 +724,7 @@ pub fn epsilon(
         },
         float: Interpreter::new(model)?,
         int8: QInterpreter::new(q)?,
+        joint: super::qdiff::Joint::new(model, q),
         found: vec![0.0; n_act],
         at: vec![Vec::new(); n_act],
         regions: 0,
@@ -823,46 +851,13 @@ pub fn epsilon(
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
     use super::*;
-    use gpo_export::model::{ActionHead, Provenance};
-    use gpo_export::network::Layer;
     use proptest::prelude::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    /// A 2-input MLP (widths 5, 4, 2 actions) and its int8 form, calibrated
-    /// on `[−2, 2]²`.
+    /// A 2-input MLP and its int8 form, calibrated on `[−2, 2]²`.
     fn pair(act: usize, head: usize, seed: u64) -> (Model, QModel) {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut dense = |i: usize, o: usize| Layer::Dense {
-            weight: (0..o)
-                .map(|_| (0..i).map(|_| rng.gen_range(-1.5f32..1.5)).collect())
-                .collect(),
-            bias: (0..o).map(|_| rng.gen_range(-0.5f32..0.5)).collect(),
-        };
-        let f = || [Layer::Tanh, Layer::Relu, Layer::Silu, Layer::Sigmoid][act].clone();
-        let layers = vec![dense(2, 5), f(), dense(5, 4), f(), dense(4, 2)];
-        let head = match head {
-            0 => ActionHead::TanhGaussianMean {
-                low: vec![-1.0, -2.0],
-                high: vec![1.0, 0.5],
-            },
-            1 => ActionHead::GaussianMean {
-                low: vec![-0.5, -1.0],
-                high: vec![0.5, 1.0],
-            },
-            _ => ActionHead::Identity { outputs: 2 },
-        };
-        let provenance = Provenance {
-            checkpoint_sha256: "0".repeat(64),
-            task: "t".into(),
-            algo: "a".into(),
-            seed: 0,
-            env_steps: 0,
-        };
-        let m = Model::new(provenance, 2, layers, head);
-        let obs = gpo_export::quantize::box_observations(&[-2.0; 2], &[2.0; 2], 500, seed);
-        let q = gpo_export::quantize::quantize(&m, &obs, "test").unwrap();
-        (m, q)
+        crate::bounds::qdiff::tests::pair(act, head, false, 2, seed)
     }
 
     proptest! {
