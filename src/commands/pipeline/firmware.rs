@@ -131,7 +131,7 @@ panic = "abort"
         steps
             .iter()
             .enumerate()
-            .map(|(i, s)| (i == 0 || s.step == 0).to_string())
+            .map(|(i, s)| resets(i, s).to_string())
             .collect::<Vec<_>>()
             .join(", ")
     ));
@@ -155,6 +155,12 @@ panic = "abort"
     gpo_export::output::write_dir(dir, &files, true)
         .with_context(|| format!("writing the firmware crate {}", dir.display()))?;
     Ok(())
+}
+
+/// Whether the firmware resets its controller before the sample's `i`-th
+/// step: at the first and at each logged episode's first.
+fn resets(i: usize, step: &Step) -> bool {
+    i == 0 || step.step == 0
 }
 
 /// The logged steps the firmware runs: the first `SAMPLES / 2` of the
@@ -191,14 +197,13 @@ pub struct Run<'a> {
 
 /// Generates, builds and runs the firmware on the logged observations of
 /// `steps` (a sample of them: [`sample`]), and compares each action's bits
-/// with `expected(i, step)` for the sample's `i`-th step: the log's action
-/// for the controller that wrote the log, the host interpreter's for
-/// another (which resets where the firmware does: at `i = 0` and at each
-/// step 0).
+/// with `expected(step, reset)`, `reset` saying that the firmware reset its
+/// controller before this step: the log's action for the controller that
+/// wrote the log, the host interpreter's for another.
 pub fn run(
     r: &Run<'_>,
     steps: &[Step],
-    mut expected: impl FnMut(usize, &Step) -> Result<Vec<f32>>,
+    mut expected: impl FnMut(&Step, bool) -> Result<Vec<f32>>,
     qemu: String,
 ) -> Result<FirmwareFigures> {
     let steps = &sample(steps);
@@ -214,7 +219,7 @@ pub fn run(
     let out = Output::parse(&text);
     let mut mismatches = 0;
     for (i, (sample, step)) in out.samples.iter().zip(steps).enumerate() {
-        let want = expected(i, step)?;
+        let want = expected(step, resets(i, step))?;
         let same = sample
             .obs
             .iter()

@@ -7,12 +7,10 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 
 use gpo_export::codegen::{self, CodegenOptions, RuntimeDep};
-use gpo_export::interp::Action;
 use gpo_export::model::Model;
 use gpo_export::qinterp::QInterpreter;
 use gpo_export::qmodel::{QHead, QModel};
-use gpo_verify::bounds::quant::{self, Goal};
-use gpo_verify::bounds::Options;
+use gpo_verify::bounds::quant;
 use gpo_verify::firmware::Core;
 use gpo_verify::log::Step;
 use gpo_verify::replay::{replay, QuantizedController, Tolerance};
@@ -135,12 +133,7 @@ pub fn quantize(
             ),
         ));
     }
-    let opts = Options {
-        time_limit_s: budget,
-        max_branches: usize::MAX,
-        ..Options::default()
-    };
-    let e = quant::epsilon(model, &q, low, high, &Goal::Ratio(2.0), &opts)?;
+    let e = quant::box_epsilon(model, &q, low, high, budget)?;
     eprintln!(
         "    certified |int8 - f32| <= {:?} per action over the box (largest found {:?}; {} regions, {:.1} s{})",
         e.epsilon,
@@ -243,14 +236,11 @@ pub fn firmware_stage(
             macs: figures.macs,
         },
         steps,
-        |i, s| {
-            if i == 0 || s.step == 0 {
+        |s, reset| {
+            if reset {
                 interp.reset();
             }
-            Ok(match interp.act(&s.obs)? {
-                Action::Continuous(a) => a,
-                Action::Discrete(k) => vec![k as f32],
-            })
+            Ok(interp.act(&s.obs)?.into_vec())
         },
         qemu.clone(),
     )?;
@@ -271,7 +261,7 @@ pub fn firmware_stage(
             macs: float_macs,
         },
         steps,
-        |_, s| Ok(s.action.clone()),
+        |s, _| Ok(s.action.clone()),
         qemu,
     )
     .map_err(|e| e.context("the f32 crate on the Cortex-M3 (soft float)"));

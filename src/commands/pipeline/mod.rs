@@ -508,7 +508,7 @@ pub fn run(args: &PipelineArgs) -> Result<ExitCode> {
                     macs,
                 },
                 &log.steps,
-                |_, s| Ok(s.action.clone()),
+                |s, _| Ok(s.action.clone()),
                 qemu,
             ) {
                 Ok(f) => {

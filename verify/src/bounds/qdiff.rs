@@ -32,18 +32,18 @@
 //!
 //! Every f64 sum is widened by its own error bound ([`round::sum_error`]);
 //! a case this does not cover (a multiplier above one whose left shift
-//! could overflow, an input past the calibrated range) gives NaN, which
-//! the caller treats as "no bound".
+//! could overflow) gives no joint bound at all, which the caller treats as
+//! "separate bounds only".
 
 use gpo_export::model::{ActionHead, Model};
 use gpo_export::network::Layer;
 use gpo_export::qmodel::{accumulator_bound, QLayer, QModel};
 
+use nalgebra::DMatrix;
+
 use super::diff::slope_range;
 use super::ibp::{self, affine_rounding, Bounds};
 use super::net::{Act, Net, Op, Segment, U32};
-use nalgebra::DMatrix;
-
 use super::round::{self, add_dn, add_up, mul_up};
 
 /// A dense layer of the int8 model in real numbers.
@@ -59,8 +59,6 @@ struct RealDense {
     /// half a step for the final division by `2^right`, plus half a unit of
     /// the doubling high multiply, which is `2^−right` of a step.
     req: Vec<f64>,
-    /// Whether some row's left shift could overflow i32 (no bound then).
-    overflow: bool,
 }
 
 /// What the joint bound needs of the pair, prepared once.
@@ -119,33 +117,33 @@ impl Joint {
                 } => {
                     let s_out = f64::from(*scale);
                     // A hand-made document could hold any finite scale.
-                    if s_out.is_nan() || s_out <= 0.0 || s.is_nan() || s <= 0.0 {
+                    if s_out.is_nan() || s_out <= 0.0 {
                         return None;
                     }
-                    let mut rows = Vec::with_capacity(weight.len());
-                    let mut d = RealDense {
-                        w: DMatrix::zeros(0, 0),
-                        b: Vec::new(),
-                        s_out,
-                        req: Vec::new(),
-                        overflow: false,
-                    };
+                    let (mut rows, mut b, mut req) = (Vec::new(), Vec::new(), Vec::new());
                     for (o, row) in weight.iter().enumerate() {
+                        // A left shift that could overflow i32 saturates the
+                        // accumulator: not a rounding this bound follows.
+                        if shift[o] > 0
+                            && accumulator_bound(row, bias[o]) << shift[o] > i64::from(i32::MAX)
+                        {
+                            return None;
+                        }
                         // Exact: a 31-bit mantissa times a power of two.
                         let m = f64::from(multiplier[o]) * 2f64.powi(i32::from(shift[o]) - 31);
-                        if shift[o] > 0 {
-                            let reach = accumulator_bound(row, bias[o]) << shift[o];
-                            d.overflow |= reach > i64::from(i32::MAX);
-                        }
-                        let right = i32::from(shift[o]).min(0).unsigned_abs();
-                        d.req.push(0.5 + 0.5 * 2f64.powi(-(right as i32)));
+                        let right = i32::from(shift[o]).min(0).abs();
+                        req.push(0.5 + 0.5 * 2f64.powi(-right));
                         let k = m * s_out / s;
                         rows.push(row.iter().map(|w| f64::from(*w) * k).collect::<Vec<f64>>());
-                        d.b.push(f64::from(bias[o]) * m * s_out);
+                        b.push(f64::from(bias[o]) * m * s_out);
                     }
                     let cols = rows.first().map_or(0, Vec::len);
-                    d.w = DMatrix::from_fn(rows.len(), cols, |o, i| rows[o][i]);
-                    dense.push(d);
+                    dense.push(RealDense {
+                        w: DMatrix::from_fn(rows.len(), cols, |o, i| rows[o][i]),
+                        b,
+                        s_out,
+                        req,
+                    });
                     s = s_out;
                 }
                 QLayer::Table { table, scale, .. } => {
@@ -200,9 +198,6 @@ impl Joint {
                 Op::Affine { w, b } => {
                     let q = self.dense.get(dn)?;
                     dn += 1;
-                    if q.overflow {
-                        return None;
-                    }
                     d = dense(q, w, b, &d, before, after)?;
                     s = q.s_out;
                 }

@@ -115,15 +115,13 @@ pub fn check(
         &Goal::Within(p.epsilon.clone()),
         opts,
     )?;
-    // A history pair's witness is a whole window: re-run it on the pair
-    // over the window.
-    let (model, q) = (&model.windowed(), &q.windowed());
     let broken = e.found.iter().zip(&p.epsilon).position(|(f, eps)| f > eps);
     let status = if let Some(k) = broken {
-        // Re-run on fresh interpreters: the pair the certificate reports.
+        // Re-run on fresh interpreters: the pair the certificate reports (a
+        // history pair's witness is a whole window: the pair over it).
         let obs = e.at[k].clone();
-        let mut fi = Interpreter::new(model)?;
-        let mut qi = QInterpreter::new(q)?;
+        let mut fi = Interpreter::new(&model.windowed())?;
+        let mut qi = QInterpreter::new(&q.windowed())?;
         let (Action::Continuous(a), Action::Continuous(b)) = (fi.act(&obs)?, qi.act(&obs)?) else {
             return Err(PropertyError::Unsupported {
                 property: p.name.clone(),
@@ -681,12 +679,25 @@ pub fn observed_epsilon<'a>(
         _ => model.obs_dim,
     };
     let (low, high) = observed_box(obs, n);
+    box_epsilon(model, q, &low, &high, seconds)
+}
+
+/// The certified `|a_q − a_f|` over the box `[low, high]`, searched for
+/// `seconds` towards a bound within 2× of the largest difference found
+/// (what `gpo pipeline --quantize` certifies over its box).
+pub fn box_epsilon(
+    model: &Model,
+    q: &QModel,
+    low: &[f64],
+    high: &[f64],
+    seconds: f64,
+) -> crate::Result<Epsilon> {
     let opts = Options {
         time_limit_s: seconds,
         max_branches: usize::MAX,
         ..Options::default()
     };
-    epsilon(model, q, &low, &high, &Goal::Ratio(2.0), &opts)
+    epsilon(model, q, low, high, &Goal::Ratio(2.0), &opts)
 }
 
 /// Bounds `|a_q − a_f|` over the box `[low, high]` for the float `model`
