@@ -17,6 +17,8 @@ use gpo_export::network::Layer;
 use gpo_verify::bounds::ibp::Bounds;
 use gpo_verify::bounds::lp::LpStats;
 use gpo_verify::bounds::net::Net;
+use gpo_verify::bounds::net::Segment;
+use gpo_verify::bounds::split::{range, RangeBudget};
 use gpo_verify::bounds::{bound, certify, Options, Property, Status};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -145,6 +147,30 @@ fn run(name: &str, model: &Model, tighten: bool, half_width: f64) {
             stats.solves,
             stats.variables,
             stats.constraints
+        );
+    }
+    // Input-splitting branch and bound on output 0, each end until it is
+    // within 0.5 % of the sampled width of a value the runtime gave, or 1 s:
+    // the certified width over the width of values seen bounds the ratio to
+    // the exact width from above.
+    if let [Segment::Ops(ops)] = net.segments.as_slice() {
+        let t = Instant::now();
+        let budget = RangeBudget {
+            tol: 0.005 * sampled,
+            max_branches: usize::MAX,
+            seconds: 1.0,
+        };
+        let mut c = vec![0.0; model.head.input_dim()];
+        c[0] = 1.0;
+        let r = range(model, ops, &region, &c, &budget);
+        let (cw, sw) = (r.certified[1] - r.certified[0], r.seen[1] - r.seen[0]);
+        println!(
+            "  {:<16} width {cw:>10.4}  {:>8.3}× sampled  {:>10.3} ms  {} regions; ≤ {:.4}× the exact width (certified ÷ seen)",
+            "input-split bab",
+            cw / sampled,
+            1e3 * t.elapsed().as_secs_f64(),
+            r.branches,
+            cw / sw
         );
     }
     // A whole `certify` (search and branch and bound off) of limits 5 %

@@ -62,6 +62,14 @@ pub struct BoundsArgs {
     /// Methods to run, overriding the spec's `options.methods` (any of ibp, crown, alpha-crown, lp, lp-tighten, bab, attack).
     #[arg(long, value_name = "LIST", value_delimiter = ',')]
     methods: Option<Vec<String>>,
+    /// Time budget per property or query in seconds, overriding the spec's
+    /// `options.time_limit_s` (VNN-COMP's per-instance timeout).
+    #[arg(long, value_name = "SECS")]
+    timeout: Option<f64>,
+    /// Branch budget per property or query, overriding the spec's `options.max_branches`
+    /// (with --vnnlib the default is no limit: the time budget governs).
+    #[arg(long, value_name = "N")]
+    max_branches: Option<usize>,
     /// The int8 controller (`qmodel.json`, from `gpo export --quantize int8`) that the spec's
     /// `epsilon` properties compare with the float --model.
     #[arg(long, value_name = "FILE")]
@@ -385,7 +393,10 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
             let model = vnnlib::model_in_units(&file_model, units, v)?;
             (
                 spec::Spec {
-                    options: gpo_verify::bounds::Options::default(),
+                    options: gpo_verify::bounds::Options {
+                        max_branches: usize::MAX,
+                        ..gpo_verify::bounds::Options::default()
+                    },
                     properties: vec![],
                     queries: vec![vnnlib::load(v, &model)?],
                     robustness: vec![],
@@ -410,6 +421,15 @@ fn run_bounds(args: &BoundsArgs) -> Result<ExitCode> {
             .options
             .select(m)
             .map_err(|r| anyhow::anyhow!("--methods: {r}"))?;
+    }
+    if let Some(t) = args.timeout {
+        if !(t.is_finite() && t > 0.0) {
+            bail!("--timeout: must be a positive number of seconds, got {t}");
+        }
+        spec.options.time_limit_s = t;
+    }
+    if let Some(n) = args.max_branches {
+        spec.options.max_branches = n;
     }
     let start = std::time::Instant::now();
     let mut results = Vec::new();

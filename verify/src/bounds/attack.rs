@@ -96,7 +96,7 @@ pub fn margin(a: &[f64], b: f64, y: &[f32]) -> f64 {
 
 /// Moves every coordinate to an f32 value inside the region (the controller
 /// reads f32, and rounding to nearest could leave the box by half an ulp).
-fn snap(x: &mut [f64], region: &Bounds) {
+pub(super) fn snap(x: &mut [f64], region: &Bounds) {
     for (i, v) in x.iter_mut().enumerate() {
         let (lo, hi) = (region.lo[i], region.hi[i]);
         let mut f = v.clamp(lo, hi) as f32;

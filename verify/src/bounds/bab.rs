@@ -126,18 +126,12 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
     use gpo_export::interp::Interpreter;
-    use gpo_export::model::{ActionHead, Model, Provenance};
+    use gpo_export::model::{ActionHead, Model};
     use gpo_export::network::Layer;
 
     /// `a = clip(x, ±10)` on `x ∈ [−1, 1]`, which leaves `[−0.5, 0.5]` at both ends.
     fn setup() -> (Model, Property, Options) {
-        let provenance = Provenance {
-            checkpoint_sha256: "0".repeat(64),
-            task: "t".into(),
-            algo: "a".into(),
-            seed: 0,
-            env_steps: 0,
-        };
+        let provenance = crate::bounds::test_provenance();
         let layers = vec![Layer::Dense {
             weight: vec![vec![1.0]],
             bias: vec![0.0],

@@ -53,13 +53,21 @@ pub fn backward(
     lines: &[Option<Vec<Lines>>],
     lam: DMatrix<f64>,
 ) -> (Vec<f64>, Vec<f64>) {
-    let parallel = lines.iter().flatten().flatten().all(Lines::parallel);
-    if parallel {
-        return pass(ops, bounds, lines, lam, Side::Both);
-    }
-    let (lo, _) = pass(ops, bounds, lines, lam.clone(), Side::Lower);
-    let (_, hi) = pass(ops, bounds, lines, lam, Side::Upper);
-    (lo, hi)
+    backward_charged(ops, bounds, lines, &[], lam)
+}
+
+/// The lower bounds alone of [`backward`], and each row's coefficients on
+/// the input (`[rows, inputs]`): the slope of the linear lower bound, which
+/// branch and bound reads to choose the side to split.
+pub fn backward_lower(
+    ops: &[Op],
+    bounds: &[Bounds],
+    lines: &[Option<Vec<Lines>>],
+    charges: &[Option<Charge>],
+    lam: DMatrix<f64>,
+) -> (Vec<f64>, DMatrix<f64>) {
+    let (lo, _, lam) = pass(ops, bounds, lines, Some(charges), lam, Side::Lower);
+    (lo, lam)
 }
 
 /// Which bound a backward pass is for.
@@ -73,13 +81,72 @@ enum Side {
     Upper,
 }
 
+/// What an affine op charges per unit of a backward coefficient, given the
+/// box before it: per output `o` the runtime's rounding `δ_o` plus
+/// `γ·Σᵢ|W_oi|·|z_i|` (the f64 error of `lam·W`), and the underflow term of
+/// that product. It depends only on the box, so a caller that runs many
+/// passes over the same boxes ([`super::forward`]) computes it once.
+#[derive(Debug, Clone)]
+pub struct Charge {
+    d: Vec<f64>,
+    under: f64,
+}
+
+/// The [`Charge`] of `W x + b` over `input`.
+pub fn charge(w: &DMatrix<f64>, b: &[f64], input: &Bounds) -> Charge {
+    let mag = magnitudes(input);
+    let delta = affine_rounding(w, b, input);
+    let out = b.len();
+    let g = round::gamma64(out);
+    let mut wm = vec![0.0; out];
+    // Column by column (nalgebra is column-major); each sum still in input order.
+    for (c, mc) in mag.iter().enumerate() {
+        for (acc, wv) in wm.iter_mut().zip(w.column(c).iter()) {
+            *acc += wv.abs() * mc;
+        }
+    }
+    let d = wm
+        .into_iter()
+        .zip(&delta)
+        .map(|(wm, dl)| {
+            let wm = round::add_up(wm, round::sum_error(mag.len(), wm));
+            round::add_up(*dl, round::mul_up(g, wm))
+        })
+        .collect();
+    let msum: f64 = mag.iter().sum();
+    let msum = round::add_up(msum, round::sum_error(mag.len(), msum));
+    Charge {
+        d,
+        under: round::mul_up(round::underflow(out), msum),
+    }
+}
+
+/// [`backward`] with the affine ops' charges given (`charges[i]` for op `i`; computed where absent).
+pub fn backward_charged(
+    ops: &[Op],
+    bounds: &[Bounds],
+    lines: &[Option<Vec<Lines>>],
+    charges: &[Option<Charge>],
+    lam: DMatrix<f64>,
+) -> (Vec<f64>, Vec<f64>) {
+    let parallel = lines.iter().flatten().flatten().all(Lines::parallel);
+    if parallel {
+        let (lo, hi, _) = pass(ops, bounds, lines, Some(charges), lam, Side::Both);
+        return (lo, hi);
+    }
+    let (lo, _, _) = pass(ops, bounds, lines, Some(charges), lam.clone(), Side::Lower);
+    let (_, hi, _) = pass(ops, bounds, lines, Some(charges), lam, Side::Upper);
+    (lo, hi)
+}
+
 fn pass(
     ops: &[Op],
     bounds: &[Bounds],
     lines: &[Option<Vec<Lines>>],
+    charges: Option<&[Option<Charge>]>,
     lam: DMatrix<f64>,
     side: Side,
-) -> (Vec<f64>, Vec<f64>) {
+) -> (Vec<f64>, Vec<f64>, DMatrix<f64>) {
     let m = lam.nrows();
     let mut lam = lam;
     let (mut c_lo, mut c_hi) = (vec![0.0; m], vec![0.0; m]);
@@ -95,71 +162,82 @@ fn pass(
         let mag = magnitudes(&bounds[i]);
         match op {
             Op::Affine { w, b } => {
-                let delta = affine_rounding(w, b, &bounds[i]);
-                let out = b.len();
-                let g = round::gamma64(out);
-                // Per output o: the runtime's rounding δ_o plus γ·Σᵢ|W_oi|·|z_i|,
-                // what one unit of |lam_ro| can cost; and the underflow of lam·W.
-                let d: Vec<f64> = (0..out)
-                    .map(|o| {
-                        let mut wm = 0.0;
-                        for (c, mc) in mag.iter().enumerate() {
-                            wm += w[(o, c)].abs() * mc;
+                let own;
+                let Charge { d, under } =
+                    match charges.and_then(|c| c.get(i)).and_then(Option::as_ref) {
+                        Some(c) => c,
+                        None => {
+                            own = charge(w, b, &bounds[i]);
+                            &own
                         }
-                        let wm = round::add_up(wm, round::sum_error(mag.len(), wm));
-                        round::add_up(delta[o], round::mul_up(g, wm))
-                    })
-                    .collect();
-                let msum: f64 = mag.iter().sum();
-                let msum = round::add_up(msum, round::sum_error(mag.len(), msum));
-                let under = round::mul_up(round::underflow(out), msum);
-                for r in 0..m {
-                    let (mut s, mut abs, mut e) = (0.0, 0.0, under);
-                    for o in 0..out {
-                        let l = lam[(r, o)];
-                        let t = l * b[o];
-                        s += t;
-                        abs += t.abs();
-                        e += l.abs() * d[o];
+                    };
+                let (d, under) = (d.as_slice(), *under);
+                let out = b.len();
+                // Column by column of lam (contiguous: nalgebra is
+                // column-major), every row's sums side by side.
+                let (mut s, mut abs, mut e) = (vec![0.0; m], vec![0.0; m], vec![under; m]);
+                let data = lam.as_slice();
+                for o in 0..out {
+                    let (bo, dout) = (b[o], d[o]);
+                    let col = &data[o * m..(o + 1) * m];
+                    for r in 0..m {
+                        let l = col[r];
+                        let t = l * bo;
+                        s[r] += t;
+                        abs[r] += t.abs();
+                        e[r] += l.abs() * dout;
                     }
-                    settle(&mut c_lo[r], &mut c_hi[r], (s, s), abs, e, 2 * out + 1);
+                }
+                for r in 0..m {
+                    settle(
+                        &mut c_lo[r],
+                        &mut c_hi[r],
+                        (s[r], s[r]),
+                        abs[r],
+                        e[r],
+                        2 * out + 1,
+                    );
                 }
                 lam = &lam * w;
             }
             Op::Act(_) => {
                 let ls = lines[i].as_ref().map_or(&[][..], Vec::as_slice);
-                for r in 0..m {
-                    let (mut lo, mut hi, mut abs, mut e) = (0.0, 0.0, 0.0, 0.0);
-                    for (j, ln) in ls.iter().enumerate() {
-                        let l = lam[(r, j)];
+                let zeros = || vec![0.0; m];
+                let (mut lo, mut hi, mut abs, mut e) = (zeros(), zeros(), zeros(), zeros());
+                let data = lam.as_mut_slice();
+                for (j, ln) in ls.iter().enumerate() {
+                    let mj = mag[j];
+                    for (r, l) in data[j * m..(j + 1) * m].iter_mut().enumerate() {
                         // A positive coefficient takes the lower line for the
                         // lower bound and the upper for the upper; a negative one the reverse.
-                        let (slope, a, b) = match (side, l >= 0.0) {
-                            (Side::Both, true) => (ln.k, l * ln.lo, l * ln.hi),
-                            (Side::Both, false) => (ln.k, l * ln.hi, l * ln.lo),
+                        let (slope, a, b) = match (side, *l >= 0.0) {
+                            (Side::Both, true) => (ln.k, *l * ln.lo, *l * ln.hi),
+                            (Side::Both, false) => (ln.k, *l * ln.hi, *l * ln.lo),
                             (Side::Lower, true) | (Side::Upper, false) => {
-                                let c = l * ln.lo;
+                                let c = *l * ln.lo;
                                 (ln.k_lo, c, c)
                             }
                             (Side::Lower, false) | (Side::Upper, true) => {
-                                let c = l * ln.hi;
+                                let c = *l * ln.hi;
                                 (ln.k, c, c)
                             }
                         };
-                        lo += a;
-                        hi += b;
-                        abs += a.abs().max(b.abs());
-                        let nl = l * slope;
+                        lo[r] += a;
+                        hi[r] += b;
+                        abs[r] += a.abs().max(b.abs());
+                        let nl = *l * slope;
                         // |l·k − fl(l·k)| ≤ u·|l·k| + η/2 ≤ 2u·|fl(l·k)| + η, times |z_j|.
-                        e += (2.0 * round::U64 * nl.abs() + round::ETA) * mag[j];
-                        lam[(r, j)] = nl;
+                        e[r] += (2.0 * round::U64 * nl.abs() + round::ETA) * mj;
+                        *l = nl;
                     }
+                }
+                for r in 0..m {
                     settle(
                         &mut c_lo[r],
                         &mut c_hi[r],
-                        (lo, hi),
-                        abs,
-                        e,
+                        (lo[r], hi[r]),
+                        abs[r],
+                        e[r],
                         3 * ls.len() + 3,
                     );
                 }
@@ -168,18 +246,29 @@ fn pass(
     }
     let input = &bounds[0];
     let (mut lo, mut hi) = (c_lo, c_hi);
-    for r in 0..m {
-        let (mut s_lo, mut s_hi, mut abs) = (0.0, 0.0, 0.0);
-        for i in 0..input.len() {
-            let l = lam[(r, i)];
-            let (a, b) = (l * input.lo[i], l * input.hi[i]);
-            s_lo += a.min(b);
-            s_hi += a.max(b);
-            abs += a.abs().max(b.abs());
+    let zeros = || vec![0.0; m];
+    let (mut s_lo, mut s_hi, mut abs) = (zeros(), zeros(), zeros());
+    let data = lam.as_slice();
+    for i in 0..input.len() {
+        let (xl, xh) = (input.lo[i], input.hi[i]);
+        for (r, l) in data[i * m..(i + 1) * m].iter().enumerate() {
+            let (a, b) = (l * xl, l * xh);
+            s_lo[r] += a.min(b);
+            s_hi[r] += a.max(b);
+            abs[r] += a.abs().max(b.abs());
         }
-        settle(&mut lo[r], &mut hi[r], (s_lo, s_hi), abs, 0.0, input.len());
     }
-    (lo, hi)
+    for r in 0..m {
+        settle(
+            &mut lo[r],
+            &mut hi[r],
+            (s_lo[r], s_hi[r]),
+            abs[r],
+            0.0,
+            input.len(),
+        );
+    }
+    (lo, hi, lam)
 }
 
 /// Refines the bounds after an affine op (given everything before it); the LP's hook.
@@ -200,12 +289,7 @@ pub fn crown_with(ops: &[Op], input: &Bounds, ibp: &[Bounds], tighten: &mut Tigh
         let next = match op {
             Op::Act(f) => {
                 let cur = &bounds[i];
-                let ls: Vec<Lines> = cur
-                    .lo
-                    .iter()
-                    .zip(&cur.hi)
-                    .map(|(l, h)| relax::lines(*f, *l, *h))
-                    .collect();
+                let ls = relax::lines_over(*f, cur);
                 lines.push(Some(ls));
                 ibp::activation(*f, cur)
             }

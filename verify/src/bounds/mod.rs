@@ -19,6 +19,7 @@ pub mod crown;
 pub mod decimal;
 pub mod derive;
 pub mod diff;
+pub mod forward;
 pub mod gru;
 pub mod ibp;
 pub mod lp;
@@ -32,6 +33,7 @@ pub mod relax;
 pub mod robust;
 pub mod round;
 pub mod spec;
+pub mod split;
 pub mod vnnlib;
 
 use std::time::Instant;
@@ -46,6 +48,18 @@ use lp::{Lp, LpStats};
 use net::{Net, Op, Segment};
 pub use outcome::{BabStats, Bounded, MethodBound, PropertyResult, Status};
 pub use property::{Property, PropertyError};
+
+/// A placeholder provenance for models built in tests.
+#[cfg(test)]
+pub(crate) fn test_provenance() -> gpo_export::model::Provenance {
+    gpo_export::model::Provenance {
+        checkpoint_sha256: "0".repeat(64),
+        task: "t".into(),
+        algo: "a".into(),
+        seed: 0,
+        env_steps: 0,
+    }
+}
 
 /// Which methods run, and the budgets. Interval bound propagation always
 /// runs: it is nearly free and the other methods intersect with it.

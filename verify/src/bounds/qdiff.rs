@@ -590,7 +590,6 @@ pub(crate) mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
     use super::*;
     use gpo_export::interp::Interpreter;
-    use gpo_export::model::Provenance;
     use gpo_export::qinterp::QInterpreter;
     use proptest::prelude::*;
     use rand::{Rng, SeedableRng};
@@ -651,13 +650,7 @@ pub(crate) mod tests {
             },
             _ => ActionHead::Identity { outputs: 2 },
         };
-        let provenance = Provenance {
-            checkpoint_sha256: "0".repeat(64),
-            task: "t".into(),
-            algo: "a".into(),
-            seed: 0,
-            env_steps: 0,
-        };
+        let provenance = crate::bounds::test_provenance();
         let m = Model::new(provenance, n, layers, head);
         let obs = gpo_export::quantize::box_observations(&vec![-2.0; n], &vec![2.0; n], 300, seed);
         let q = gpo_export::quantize::quantize(&m, &obs, "test").unwrap();

@@ -27,7 +27,7 @@ use super::attack::{self, margin, outputs, Probe};
 use super::ibp::Bounds;
 use super::lp::LpStats;
 use super::net::{Act, Net, Op, Segment, U32};
-use super::{relax_net, with_hidden, BabStats, Options};
+use super::{relax_net, split, with_hidden, BabStats, Options};
 
 /// `a·y ≤ b`, or `a·y < b` when `strict`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -242,7 +242,7 @@ pub fn rows_net(model: &Model, clause: &[Ineq]) -> Net {
 }
 
 /// Whether row bounds `[lo, hi]` (with slack) make a clause impossible.
-fn refuted(clause: &[Ineq], b: &[[f64; 2]], slack: &[f64]) -> Option<usize> {
+pub(super) fn refuted(clause: &[Ineq], b: &[[f64; 2]], slack: &[f64]) -> Option<usize> {
     clause.iter().zip(b).zip(slack).position(|((q, r), s)| {
         // Rounded down, so that a lower end at the threshold is not lifted past it.
         let lo = super::round::add_dn(r[0], -s);
@@ -255,7 +255,12 @@ fn refuted(clause: &[Ineq], b: &[[f64; 2]], slack: &[f64]) -> Option<usize> {
 }
 
 /// Confirms a candidate on a fresh interpreter: inside the box, every inequality holds.
-fn confirm(model: &Model, case: &Case, obs: &[f32], hidden: &[Vec<f32>]) -> Option<Vec<f32>> {
+pub(super) fn confirm(
+    model: &Model,
+    case: &Case,
+    obs: &[f32],
+    hidden: &[Vec<f32>],
+) -> Option<Vec<f32>> {
     let inside = obs
         .iter()
         .enumerate()
@@ -420,7 +425,22 @@ pub fn check(model: &Model, query: &Query, opts: &Options) -> crate::Result<Quer
                 ));
             }
         }
-        let (whole, by) = row_bounds(&net, &region, &case.clause, &slack, opts, &mut stats);
+        // Cheapest first: IBP and linear bounds; the slope optimisation and
+        // the LP (most of a second on ACAS Xu) only where they may save a
+        // search, i.e. not before the input-splitting search of a
+        // feed-forward network, which decides more for the same time.
+        let split_next = opts.bab && matches!(net.segments.as_slice(), [Segment::Ops(_)]);
+        let cheap = Options {
+            lp: false,
+            lp_tighten: false,
+            alpha: false,
+            ..*opts
+        };
+        let (mut whole, mut by) =
+            row_bounds(&net, &region, &case.clause, &slack, &cheap, &mut stats);
+        if by.is_none() && !split_next && (opts.lp || opts.alpha) {
+            (whole, by) = row_bounds(&net, &region, &case.clause, &slack, opts, &mut stats);
+        }
         all_bounds.push(whole);
         if let Some(by) = by {
             proved_by.push(by.to_string());
@@ -432,6 +452,34 @@ pub fn check(model: &Model, query: &Query, opts: &Options) -> crate::Result<Quer
                 "case {ci}: no method refutes the clause on the whole box and branch and bound is off"
             ));
             evaluations += probe.evaluations;
+            continue;
+        }
+        // A feed-forward network: the batched input-splitting search.
+        if let [Segment::Ops(ops)] = net.segments.as_slice() {
+            let clause = split::Clause {
+                model,
+                ops,
+                case,
+                index: ci,
+                slack: &slack,
+            };
+            let (found, n) = split::search(&clause, &region, opts, start, &mut bab);
+            evaluations += probe.evaluations + n;
+            match found {
+                split::Found::Refuted => proved_by.push("bab".into()),
+                split::Found::Sat(w) => {
+                    return Ok(finish(
+                        Answer::Sat { witness: w },
+                        all_bounds,
+                        bab,
+                        stats,
+                        evaluations,
+                    ))
+                }
+                split::Found::Open(why) => {
+                    unknown.get_or_insert(why);
+                }
+            }
             continue;
         }
         // Branch and bound on this case's box.

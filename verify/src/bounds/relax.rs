@@ -264,6 +264,14 @@ pub fn lines(f: Act, l: f64, u: f64) -> Lines {
     }
 }
 
+/// [`lines`] for every unit of a box.
+pub fn lines_over(f: Act, b: &super::ibp::Bounds) -> Vec<Lines> {
+    b.lo.iter()
+        .zip(&b.hi)
+        .map(|(l, h)| lines(f, *l, *h))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]

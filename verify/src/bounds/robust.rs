@@ -591,7 +591,6 @@ mod tests {
     /// A 3-input MLP of widths 6, 5 and 2 outputs with weights in ±1 and
     /// a normaliser in front.
     fn model(act: &str, head: ActionHead, seed: u64) -> Model {
-        use gpo_export::model::Provenance;
         use gpo_export::network::Layer;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut dense = |i: usize, o: usize| Layer::Dense {
@@ -618,13 +617,7 @@ mod tests {
             f(),
             dense(5, 2),
         ];
-        let provenance = Provenance {
-            checkpoint_sha256: "0".repeat(64),
-            task: "t".into(),
-            algo: "a".into(),
-            seed: 0,
-            env_steps: 0,
-        };
+        let provenance = crate::bounds::test_provenance();
         Model::new(provenance, 3, layers, head)
     }
 
