@@ -59,6 +59,7 @@ mod error;
 pub mod freeze;
 pub mod interp;
 pub mod m4f;
+pub mod mcu_cost;
 pub mod model;
 pub mod network;
 pub mod nnet;

@@ -187,7 +187,30 @@ fn run_quantized(
         generated.qmodel_sha256,
         q.float_sha256
     );
-    let float_bytes = gpo_export::report::ExportReport::new(model)?.weight_bytes;
+    let float_report = gpo_export::report::ExportReport::new(model)?;
+    let float_bytes = float_report.weight_bytes;
+    {
+        use gpo_export::mcu_cost::{int8_instructions, soft_float_instructions, Mcu};
+        let inputs = q.input_dim();
+        let per_core: Vec<String> = Mcu::ALL
+            .iter()
+            .map(|&mcu| {
+                let f32_count = soft_float_instructions(float_report.macs, mcu)
+                    .map_or(format!("{} with its FPU", float_report.m4f_total[0]), |n| {
+                        format!("{n} in soft float")
+                    });
+                format!(
+                    "{} {} (f32: {f32_count})",
+                    mcu.name(),
+                    int8_instructions(generated.macs, inputs, mcu),
+                )
+            })
+            .collect();
+        say!(
+            "instructions per act, estimated (fitted to QEMU counts, docs/firmware.md): {}",
+            per_core.join("; ")
+        );
+    }
     say!(
         "flash for parameters {} B (the f32 crate's: {} B, {:.2}x); {} MACs; activation buffers {} B",
         generated.weight_bytes,

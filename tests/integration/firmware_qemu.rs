@@ -15,6 +15,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use gpo_export::interp::{Action, Interpreter};
+use gpo_export::mcu_cost::{self, Mcu};
 use gpo_export::model::Model;
 use gpo_export::report::ExportReport;
 use gpo_runtime::Policy;
@@ -279,6 +280,36 @@ fn check_firmware(core: Core, features: &[&str]) -> Vec<(String, f64)> {
         history_int8 / fixture_history_int8::MACS as f64,
         fixture_history_int8::WEIGHT_BYTES,
     );
+    // The export report's int8 estimates (gpo_export::mcu_cost), fitted to these counts.
+    let mcu = match core {
+        Core::M0 => Mcu::M0,
+        Core::M3 => Mcu::M3,
+        Core::M4F => Mcu::M4F,
+    };
+    for (name, measured, macs, inputs) in [
+        (
+            "mlp-int8",
+            int8,
+            fixture_mlp_int8::MACS,
+            fixture_mlp_int8::OBS_DIM,
+        ),
+        (
+            "history-int8",
+            history_int8,
+            fixture_history_int8::MACS,
+            fixture_history_int8::INPUT_DIM,
+        ),
+    ] {
+        let estimate = mcu_cost::int8_instructions(macs, inputs, mcu) as f64;
+        figures += &format!(
+            "  {name}: export report estimates {estimate:.0} instructions ({:+.1} %)\n",
+            100.0 * (estimate / measured - 1.0)
+        );
+        assert!(
+            (estimate / measured - 1.0).abs() <= 0.15,
+            "{name} [{build}]: estimate {estimate:.0} vs {measured:.0} measured"
+        );
+    }
     // Thumb-1's eight low registers make the M0 spill the block's accumulators.
     let int8_max = if core == Core::M0 { 16.0 } else { 8.0 };
     assert!(
@@ -300,8 +331,17 @@ fn check_firmware(core: Core, features: &[&str]) -> Vec<(String, f64)> {
         );
         per_mac_all.push((name.to_owned(), per_mac));
         assert!(stack >= 64, "{name}: the painted stack shows {stack} B");
-        if core != Core::M4F {
-            // The export report estimates the M4F; soft float is measured only.
+        if let Some(estimate) = mcu_cost::soft_float_instructions(macs, mcu) {
+            // Soft float: the export report's per-MAC estimate.
+            let estimate = estimate as f64;
+            figures += &format!(
+                "  export report: {estimate:.0} instructions estimated in soft float ({:+.1} %)\n",
+                100.0 * (estimate / per_inference - 1.0)
+            );
+            assert!(
+                (estimate / per_inference - 1.0).abs() <= 0.15,
+                "{name} [{build}]: soft-float estimate {estimate:.0} vs {per_inference:.0} measured"
+            );
             continue;
         }
         // The export report's M4F estimates, calibrated against these counts.

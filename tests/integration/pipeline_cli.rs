@@ -643,6 +643,15 @@ fn quantized_pipeline_certifies_replays_and_runs_the_int8_controller_on_the_m3()
         let ratio =
             float["instructions"].as_f64().unwrap() / int8["instructions"].as_f64().unwrap();
         assert!(ratio >= 5.0, "soft-float f32 / int8 instructions {ratio}");
+        // The export report's estimate, fitted on the golden controllers, holds on this one.
+        let (estimate, measured) = (
+            f["estimated_m3_instructions"].as_f64().unwrap(),
+            int8["instructions"].as_f64().unwrap(),
+        );
+        assert!(
+            (estimate / measured - 1.0).abs() <= 0.15,
+            "estimated {estimate} vs {measured} instructions"
+        );
     } else {
         assert_eq!(status(&result, "firmware-m3"), "skipped");
     }

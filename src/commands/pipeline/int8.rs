@@ -49,6 +49,8 @@ pub struct Int8Figures {
     pub replay: Option<(bool, usize, f64)>,
     /// The int8 crate on the Cortex-M3.
     pub firmware_m3: Option<FirmwareFigures>,
+    /// What `gpo export --quantize` estimates for it there (`gpo_export::mcu_cost`).
+    pub estimated_m3_instructions: u64,
     /// The f32 crate on the Cortex-M3 (soft float), for comparison.
     pub float_firmware_m3: Option<FirmwareFigures>,
 }
@@ -121,6 +123,7 @@ pub fn quantize(
         within_2x: false,
         replay: None,
         firmware_m3: None,
+        estimated_m3_instructions: 0,
         float_firmware_m3: None,
     };
     if matches!(q.head, QHead::Argmax { .. }) {
@@ -244,12 +247,18 @@ pub fn firmware_stage(
         },
         qemu.clone(),
     )?;
+    figures.estimated_m3_instructions = gpo_export::mcu_cost::int8_instructions(
+        figures.macs,
+        q.input_dim(),
+        gpo_export::mcu_cost::Mcu::M3,
+    );
     eprintln!(
-        "    int8 on the M3: {} of {} actions bit-identical to the host's; {:.0} instructions per act ({:.2} per MAC) ({:.1} s)",
+        "    int8 on the M3: {} of {} actions bit-identical to the host's; {:.0} instructions per act ({:.2} per MAC; the export report estimates {}) ({:.1} s)",
         int8.compared - int8.mismatches.min(int8.compared),
         int8.compared,
         int8.instructions,
         int8.instructions_per_mac,
+        figures.estimated_m3_instructions,
         t.elapsed().as_secs_f64()
     );
     let float = firmware::run(
