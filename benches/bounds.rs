@@ -1,12 +1,14 @@
 //! Bound tightness and cost per method, in one run: `cargo bench --bench bounds`.
 //!
-//! Three random networks (He-scaled weights, a box around a random point):
+//! Three random networks (the last on two boxes) (He-scaled weights, a box around a random point):
 //! a 32→256→256→8 ReLU net (half-width 0.1; IBP, linear bounds, LP), an
 //! 8→64→64→2 tanh net (0.1; also LP tightening of the hidden layers) and an
 //! 8→64→64→2 ReLU net (0.02, the size issue 24 measures tightness on). For output 0
-//! it prints each method's width, its ratio to the width seen in 20 000
-//! samples of the f32 runtime (a lower bound on the true width), and its time
-//! per call (cheap methods repeated for 0.3 s).
+//! it prints each method's width, its ratio to the widest range of runtime
+//! values seen (20 000 samples of the f32 runtime and the points the
+//! input-splitting search tried: a lower bound of the exact width, so the
+//! ratio bounds the ratio to exact from above), and its time per call
+//! (cheap methods repeated for 0.3 s).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::time::Instant;
@@ -87,6 +89,34 @@ fn run(name: &str, model: &Model, tighten: bool, half_width: f64) {
         t.elapsed().as_secs_f64()
     );
     let net = Net::from_model(model);
+    // Input-splitting branch and bound on output 0 first, each end until it
+    // is within 0.5 % of the sampled width of a value the runtime gave, or
+    // 1 s: the values it saw widen the samples' range, and the widest range
+    // of runtime values seen is a lower bound of the exact width, so each
+    // method's width over it bounds that method's ratio to exact from above.
+    let mut exact_lo = sampled;
+    let mut split_line = None;
+    if let [Segment::Ops(ops)] = net.segments.as_slice() {
+        let t = Instant::now();
+        let budget = RangeBudget {
+            tol: 0.005 * sampled,
+            max_branches: usize::MAX,
+            seconds: 1.0,
+        };
+        let mut c = vec![0.0; model.head.input_dim()];
+        c[0] = 1.0;
+        let r = range(model, ops, &region, &c, &budget);
+        exact_lo = r.seen[1].max(mx) - r.seen[0].min(mn);
+        let cw = r.certified[1] - r.certified[0];
+        split_line = Some(format!(
+            "  {:<16} width {cw:>10.4}  {:>8.4}× exact  {:>10.3} ms  {} regions",
+            "input-split bab",
+            cw / exact_lo,
+            1e3 * t.elapsed().as_secs_f64(),
+            r.branches,
+        ));
+    }
+    println!("  (\"× exact\": over {exact_lo:.4}, the widest range of runtime values seen, a lower bound of the exact width)");
     let only = |crown, lp, lp_tighten| Options {
         crown,
         alpha: false,
@@ -142,36 +172,15 @@ fn run(name: &str, model: &Model, tighten: bool, half_width: f64) {
             crown_range = b.crown.unwrap().action;
         }
         println!(
-            "  {label:<16} width {width:>10.4}  {:>8.3}× sampled  {ms:>10.3} ms  {} LPs, {} variables, {} constraints",
-            width / sampled,
+            "  {label:<16} width {width:>10.4}  {:>8.4}× exact  {ms:>10.3} ms  {} LPs, {} variables, {} constraints",
+            width / exact_lo,
             stats.solves,
             stats.variables,
             stats.constraints
         );
     }
-    // Input-splitting branch and bound on output 0, each end until it is
-    // within 0.5 % of the sampled width of a value the runtime gave, or 1 s:
-    // the certified width over the width of values seen bounds the ratio to
-    // the exact width from above.
-    if let [Segment::Ops(ops)] = net.segments.as_slice() {
-        let t = Instant::now();
-        let budget = RangeBudget {
-            tol: 0.005 * sampled,
-            max_branches: usize::MAX,
-            seconds: 1.0,
-        };
-        let mut c = vec![0.0; model.head.input_dim()];
-        c[0] = 1.0;
-        let r = range(model, ops, &region, &c, &budget);
-        let (cw, sw) = (r.certified[1] - r.certified[0], r.seen[1] - r.seen[0]);
-        println!(
-            "  {:<16} width {cw:>10.4}  {:>8.3}× sampled  {:>10.3} ms  {} regions; ≤ {:.4}× the exact width (certified ÷ seen)",
-            "input-split bab",
-            cw / sampled,
-            1e3 * t.elapsed().as_secs_f64(),
-            r.branches,
-            cw / sw
-        );
+    if let Some(line) = split_line {
+        println!("{line}");
     }
     // A whole `certify` (search and branch and bound off) of limits 5 %
     // outside the linear bounds' range: IBP does not decide, the linear
@@ -223,5 +232,12 @@ fn main() {
         &net(&[8, 64, 64, 2], &Layer::Relu, 9),
         true,
         0.02,
+    );
+    // The same network on a box five times wider, where many more ReLUs are unstable.
+    run(
+        "8→64→64→2 ReLU, ±0.1",
+        &net(&[8, 64, 64, 2], &Layer::Relu, 9),
+        false,
+        0.1,
     );
 }
