@@ -101,7 +101,7 @@ pub fn search(
         }
         let take = BATCH.min(stack.len()).min(opts.max_branches - bab.branches);
         let batch: Vec<Item> = stack.split_off(stack.len() - take);
-        let verdicts: Vec<Verdict> = batch
+        let verdicts: Vec<(Verdict, usize)> = batch
             .par_iter()
             .map_init(
                 || Interpreter::new(c.model).ok(),
@@ -118,12 +118,12 @@ pub fn search(
             )
             .collect();
         bab.branches += take;
-        evaluations += 2 * take;
         // Children are pushed in reverse so that the batch's first region's
         // are taken first next time.
         let mut children = Vec::new();
-        for ((r, depth, _), v) in batch.into_iter().zip(verdicts) {
+        for ((r, depth, _), (v, n)) in batch.into_iter().zip(verdicts) {
             bab.depth = bab.depth.max(depth);
+            evaluations += n;
             match v {
                 Verdict::Refuted => bab.certified += 1,
                 Verdict::Candidate(obs) => {
@@ -170,7 +170,7 @@ fn decide(
     root: &Bounds,
     prior: Option<&[Bounds]>,
     interp: Option<&mut Interpreter>,
-) -> Verdict {
+) -> (Verdict, usize) {
     let m = c.case.clause.len();
     let fwd = forward::forward(c.ops, prepared, r, true, prior);
     let (lo, lam) = crown::backward_lower(
@@ -190,14 +190,15 @@ fn decide(
         })
         .collect();
     if refuted(&c.case.clause, &rows, c.slack).is_some() {
-        return Verdict::Refuted;
+        return (Verdict::Refuted, 0);
     }
     // Rows each reachable may not be together: if the sum of every row is
     // above the sum of their slacks everywhere, some row is above its slack
     // at every point (a conjunction refuted jointly; strict rows count as
     // non-strict here, which only makes this weaker).
+    let mut sum_lam = None;
     if m > 1 {
-        let (sum, _) = crown::backward_lower(
+        let (sum, sl) = crown::backward_lower(
             c.ops,
             &fwd.bounds,
             &fwd.lines,
@@ -207,8 +208,9 @@ fn decide(
         let slack: f64 = c.slack.iter().sum();
         let slack = super::round::add_up(slack, super::round::sum_error(m, slack));
         if super::round::add_dn(sum[0], -slack) > 0.0 {
-            return Verdict::Refuted;
+            return (Verdict::Refuted, 0);
         }
+        sum_lam = Some(sl);
     }
     // The row nearest to refutation (its lower bound highest).
     let k = (0..m)
@@ -217,10 +219,15 @@ fn decide(
             s(*a).total_cmp(&s(*b))
         })
         .unwrap_or(0);
+    let mut tried = 0;
     if let Some(interp) = interp {
-        for obs in candidates(r, &lam, k) {
+        // Every row must hold at a counterexample: the corner that
+        // minimises their sum's linear bound is tried as well.
+        let by_sum = sum_lam.as_ref().map(|sl| candidates(r, sl, 0)[0].clone());
+        for obs in candidates(r, &lam, k).into_iter().chain(by_sum) {
+            tried += 1;
             if holds(c.case, interp, &obs) {
-                return Verdict::Candidate(obs);
+                return (Verdict::Candidate(obs), tried);
             }
         }
     }
@@ -230,7 +237,10 @@ fn decide(
     // relaxations: then no side's smear is worth it and the widest goes.
     let gap = c.slack[k] - rows[k][0];
     let best = best.filter(|i| 0.5 * lam[(k, *i)].abs() * (r.hi[*i] - r.lo[*i]) >= 0.25 * gap);
-    Verdict::Split(best.or_else(|| widest(r, root)), Arc::new(fwd.bounds))
+    (
+        Verdict::Split(best.or_else(|| widest(r, root)), Arc::new(fwd.bounds)),
+        tried,
+    )
 }
 
 /// The corner of `r` that minimises row `k`'s linear lower bound (input
