@@ -271,14 +271,20 @@ fn report(
             .filter(|r| r.answer != "unknown")
             .map(|r| r.seconds)
             .collect();
+        let (med, slowest) = if ok.is_empty() {
+            ("—".to_string(), "—".to_string())
+        } else {
+            (
+                format!("{:.2}", median(ok.clone())),
+                format!("{:.2}", ok.iter().copied().fold(0.0, f64::max)),
+            )
+        };
         let _ = writeln!(
             s,
-            "| {p} | {} | {} | {} | {:.2} | {:.2} |",
+            "| {p} | {} | {} | {} | {med} | {slowest} |",
             rs.len(),
             ok.len(),
             rs.len() - ok.len(),
-            median(ok.clone()),
-            ok.iter().copied().fold(0.0, f64::max)
         );
     }
     let _ = writeln!(s, "\n## Every instance\n");
