@@ -94,8 +94,12 @@ pub struct Charge {
 
 /// The [`Charge`] of `W x + b` over `input`.
 pub fn charge(w: &DMatrix<f64>, b: &[f64], input: &Bounds) -> Charge {
+    charge_with(w, b, input, &affine_rounding(w, b, input))
+}
+
+/// [`charge`] given `delta`, the [`affine_rounding`] of `w`, `b` over `input`.
+pub fn charge_with(w: &DMatrix<f64>, b: &[f64], input: &Bounds, delta: &[f64]) -> Charge {
     let mag = magnitudes(input);
-    let delta = affine_rounding(w, b, input);
     let out = b.len();
     let g = round::gamma64(out);
     let mut wm = vec![0.0; out];
@@ -107,7 +111,7 @@ pub fn charge(w: &DMatrix<f64>, b: &[f64], input: &Bounds) -> Charge {
     }
     let d = wm
         .into_iter()
-        .zip(&delta)
+        .zip(delta)
         .map(|(wm, dl)| {
             let wm = round::add_up(wm, round::sum_error(mag.len(), wm));
             round::add_up(*dl, round::mul_up(g, wm))

@@ -124,19 +124,25 @@ pub fn forward(
     let mut charges: Vec<Option<Charge>> = Vec::with_capacity(ops.len());
     for (k, op) in ops.iter().enumerate() {
         let cur = &bounds[k];
+        // The runtime's rounding over this box, shared by the forms, IBP
+        // and the backward charge.
+        let delta = match op {
+            Op::Affine { w, b } => affine_rounding(w, b, cur),
+            Op::Act(_) => vec![],
+        };
         charges.push(match op {
-            Op::Affine { w, b } => Some(crown::charge(w, b, cur)),
+            Op::Affine { w, b } => Some(crown::charge_with(w, b, cur, &delta)),
             Op::Act(_) => None,
         });
         let next = match (op, &prepared[k]) {
             (Op::Affine { w, b }, Some(rm)) => {
                 lines.push(None);
-                let (nl, nu) = affine(rm, b, &lower, &upper, &affine_rounding(w, b, cur), d);
+                let (nl, nu) = affine(rm, b, &lower, &upper, &delta, d);
                 let out = Bounds {
                     lo: (0..b.len()).map(|o| nl.range(o, d).0).collect(),
                     hi: (0..b.len()).map(|o| nu.range(o, d).1).collect(),
                 }
-                .meet(&ibp::affine(w, b, cur));
+                .meet(&ibp::affine_with(w, b, cur, &delta));
                 (lower, upper) = (nl, nu);
                 // A parent region's box holds here too (this region is inside it).
                 let mut out = match prior.and_then(|p| p.get(k + 1)) {
@@ -164,7 +170,7 @@ pub fn forward(
             (Op::Affine { w, b }, None) => {
                 lines.push(None);
                 let n = b.len();
-                let out = ibp::affine(w, b, cur);
+                let out = ibp::affine_with(w, b, cur, &delta);
                 (lower, upper) = (Forms::zeros(n, d), Forms::zeros(n, d));
                 for o in 0..n {
                     lower.coef[o * (d + 1) + d] = out.lo[o];

@@ -101,8 +101,13 @@ pub fn affine_rounding(w: &DMatrix<f64>, b: &[f64], input: &Bounds) -> Vec<f64> 
 /// error of this f64 evaluation itself ([`round::sum_error`]), the last
 /// step rounded outward.
 pub fn affine(w: &DMatrix<f64>, b: &[f64], input: &Bounds) -> Bounds {
+    affine_with(w, b, input, &affine_rounding(w, b, input))
+}
+
+/// [`affine`] given `delta`, the [`affine_rounding`] of `w`, `b` over
+/// `input`, for a caller that needs it elsewhere too.
+pub fn affine_with(w: &DMatrix<f64>, b: &[f64], input: &Bounds, delta: &[f64]) -> Bounds {
     let n = w.ncols();
-    let delta = affine_rounding(w, b, input);
     let (mut lo, mut hi) = (b.to_vec(), b.to_vec());
     let mut mag: Vec<f64> = b.iter().map(|v| v.abs()).collect();
     // Column by column, each output still summed in input order.

@@ -223,7 +223,7 @@ fn decide(
     if let Some(interp) = interp {
         // Every row must hold at a counterexample: the corner that
         // minimises their sum's linear bound is tried as well.
-        let by_sum = sum_lam.as_ref().map(|sl| candidates(r, sl, 0)[0].clone());
+        let by_sum = sum_lam.as_ref().map(|sl| corner(r, sl, 0));
         for obs in candidates(r, &lam, k).into_iter().chain(by_sum) {
             tried += 1;
             if holds(c.case, interp, &obs) {
@@ -249,13 +249,21 @@ fn candidates(r: &Bounds, lam: &DMatrix<f64>, k: usize) -> [Vec<f32>; 2] {
     let centre: Vec<f64> = (0..r.len())
         .map(|i| 0.5 * r.lo[i] + 0.5 * r.hi[i])
         .collect();
-    let corner: Vec<f64> = (0..r.len())
+    [corner(r, lam, k), point(centre, r)]
+}
+
+/// The corner of `r` that minimises row `k`'s linear lower bound, as an f32 point inside `r`.
+fn corner(r: &Bounds, lam: &DMatrix<f64>, k: usize) -> Vec<f32> {
+    let x = (0..r.len())
         .map(|i| if lam[(k, i)] > 0.0 { r.lo[i] } else { r.hi[i] })
         .collect();
-    [corner, centre].map(|mut x| {
-        snap(&mut x, r);
-        x.iter().map(|v| *v as f32).collect()
-    })
+    point(x, r)
+}
+
+/// `x` snapped into `r` as f32.
+fn point(mut x: Vec<f64>, r: &Bounds) -> Vec<f32> {
+    snap(&mut x, r);
+    x.iter().map(|v| *v as f32).collect()
 }
 
 /// The splittable side of `r` with the largest smear `|lam[k][i]|·width_i` (none if every smear is 0).
@@ -380,7 +388,8 @@ fn upper_bound(
     let n = c.len();
     let neg = DMatrix::from_fn(1, n, |_, j| -c[j]);
     let (lo, lam) = crown::backward_lower(ops, &fwd.bounds, &fwd.lines, &fwd.charges, neg);
-    // From the output box too (IBP and forward forms), outward.
+    // From the output box too (IBP and forward forms); every product and
+    // sum is rounded up, so the total is an upper bound as it stands.
     let out = fwd.bounds.last().cloned().unwrap_or_else(|| r.clone());
     let mut from_box = 0.0f64;
     for (j, cj) in c.iter().enumerate() {
@@ -391,8 +400,6 @@ fn upper_bound(
         };
         from_box = super::round::add_up(from_box, t);
     }
-    let n_terms = c.len() as f64;
-    let from_box = super::round::add_up(from_box, super::round::mul_up(n_terms, super::round::ETA));
     let upper = (-lo[0]).min(if from_box.is_nan() {
         f64::INFINITY
     } else {
