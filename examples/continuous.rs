@@ -51,6 +51,11 @@ fn main() {
     .unwrap();
     writeln!(
         md,
+        "**Superseded** by [`normalised/normalised.md`](normalised/normalised.md): all six tasks, `-stateless` and `-hard`, teacher-normalised, 10⁶ steps per run, with the paper's MLP learner and the deployable history learner. This table is kept as measured (MLP learners, 3–5·10⁵ steps); it showed that a memoryless learner stays at the failure floor on these variants, which is why the new comparison exists.\n"
+    )
+    .unwrap();
+    writeln!(
+        md,
         "Learner (and guider) undiscounted return at the end of training, mean ± sd (n − 1) over {seeds} seeds; \
          each value is the mean of {EVAL_EPISODES} sampled evaluation episodes. `-hard`: velocities removed \
          from the learner's view and Gaussian noise σ 0.3 on the rest; the guider sees the full noiseless state.\n"

@@ -148,9 +148,9 @@ fn student(out: &Path, task: &str, learner: Learner, algo: Algo, seed: u64) -> R
     cfg.seed = seed;
     cfg.total_steps = budget(base);
     cfg.eval_every = STUDENT_EVAL_EVERY;
-    if learner != Learner::Mlp {
-        cfg.set_learner(learner, Some(HISTORY));
-    }
+    // Always set: a partially observed task may default to either learner
+    // (`gpo_train::config::history_by_default`).
+    cfg.set_learner(learner, (learner == Learner::History).then_some(HISTORY));
     if algo.needs_teacher() {
         teacher(out, base, seed, true);
         cfg.teacher = Some(teacher_ckpt(base, seed));

@@ -25,7 +25,7 @@ use std::path::{Path, PathBuf};
 use gpo_report::plot::{self, mean_series};
 use gpo_report::stats::{mean_sd_cell, Summary};
 use gpo_train::algo::Algo;
-use gpo_train::config::TrainConfig;
+use gpo_train::config::{Learner, TrainConfig};
 use gpo_train::env::physics::Level;
 use support::cache::{Cache, Run};
 
@@ -117,6 +117,11 @@ fn config(task: &str, algo: Algo, seed: u64, file: Option<&str>) -> TrainConfig 
         }
         None => TrainConfig::defaults(task, algo),
     };
+    // The paper's learner, as `teacher.md` was measured, where a partially
+    // observed physics task now defaults to a history window.
+    if cfg.learner_kind() == Learner::History {
+        cfg.set_learner(Learner::Mlp, None);
+    }
     cfg.seed = seed;
     cfg
 }

@@ -9,7 +9,7 @@ use std::path::Path;
 use gpo_report::plot::{mean_curves, CurveGroup};
 use gpo_report::stats::{mean_sd_cell, Summary};
 use gpo_train::algo::{Algo, Role};
-use gpo_train::config::TrainConfig;
+use gpo_train::config::{Learner, TrainConfig};
 use gpo_train::eval::evaluate;
 use gpo_train::trainer::Trainer;
 
@@ -46,6 +46,11 @@ pub struct Run {
 /// then evaluates learner and guider on `episodes` episodes.
 pub fn train(task: &str, algo: Algo, seed: u64, steps: Option<u64>, episodes: usize) -> Run {
     let mut cfg = TrainConfig::defaults(task, algo);
+    // The paper's learner, as these tables were measured, where a
+    // partially observed physics task now defaults to a history window.
+    if cfg.learner_kind() == Learner::History {
+        cfg.set_learner(Learner::Mlp, None);
+    }
     cfg.seed = seed;
     if let Some(s) = steps {
         cfg.total_steps = s;

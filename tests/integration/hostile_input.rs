@@ -8,7 +8,8 @@ use std::path::Path;
 use serde_json::Value;
 use support::{gpo, train_small_policy};
 
-/// `gpo config --check` of the default config with keys set to values.
+/// `gpo config --check` of the default config with keys set to values (an
+/// empty value drops the key's line).
 fn check_with(dir: &Path, keys: &[(&str, &str)]) -> (i32, String) {
     let (code, default, err) = gpo(&["config", "--print-default", "--task", "cartpole-hard"]);
     assert_eq!(code, 0, "{err}");
@@ -21,7 +22,9 @@ fn check_with(dir: &Path, keys: &[(&str, &str)]) -> (i32, String) {
         {
             Some(i) => {
                 let (k, v) = left.remove(i);
-                text.push_str(&format!("{k} = {v}\n"));
+                if !v.is_empty() {
+                    text.push_str(&format!("{k} = {v}\n"));
+                }
             }
             None => {
                 text.push_str(line);
@@ -101,7 +104,13 @@ fn configs_that_used_to_panic_abort_or_run_for_ever_are_refused_by_name() {
     let gru = "{ encoder = [32], gru = 1000000000, head = [32] }";
     let (code, err) = check_with(
         dir.path(),
-        &[("memory", gru), ("learner", "\"gru\""), ("shared", "false")],
+        // cartpole-hard's default window goes with its history learner.
+        &[
+            ("memory", gru),
+            ("learner", "\"gru\""),
+            ("shared", "false"),
+            ("history", ""),
+        ],
     );
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("gru at most 16384"), "{err}");

@@ -6,7 +6,7 @@ use std::cell::RefCell;
 use gpo_export::freeze;
 use gpo_export::interp::{Action, Interpreter};
 use gpo_train::algo::{Algo, Role};
-use gpo_train::config::TrainConfig;
+use gpo_train::config::{Learner, TrainConfig};
 use gpo_train::env::TaskRef;
 use gpo_train::eval::evaluate_with;
 use gpo_train::trainer::Trainer;
@@ -14,6 +14,9 @@ use gpo_train::trainer::Trainer;
 /// Trains GPO-clip on `task` for `steps` (seed 5), saves the checkpoint and freezes it.
 fn train_and_freeze(task: &str, steps: u64) -> (Trainer, gpo_export::model::Model) {
     let mut cfg = TrainConfig::defaults(task, Algo::GpoClip);
+    // The feed-forward learner on the current observation, whatever the
+    // task defaults to (the history learner has its own tests).
+    cfg.set_learner(Learner::Mlp, None);
     cfg.total_steps = steps;
     cfg.seed = 5;
     cfg.eval_every = 0;

@@ -363,13 +363,16 @@ pub fn firmware_available_for(core: gpo_verify::firmware::Core) -> bool {
     false
 }
 
-/// `gpo train` of a small GPO-clip cartpole-hard policy (4096 steps, seed 3,
-/// a few seconds) into `out`; returns its checkpoint path.
+/// `gpo train` of a small GPO-clip cartpole-hard policy with an MLP learner
+/// on the current observation (2 inputs; 4096 steps, seed 3, a few seconds)
+/// into `out`; returns its checkpoint path.
 pub fn train_small_policy(out: &Path) -> PathBuf {
     let (code, _, err) = gpo(&[
         "train",
         "--task",
         "cartpole-hard",
+        "--learner",
+        "mlp",
         "--algo",
         "gpo-clip",
         "--steps",

@@ -7,6 +7,7 @@
 
 pub mod budget;
 mod presets;
+pub use presets::history_by_default;
 mod toml_io;
 mod validate;
 
@@ -382,9 +383,28 @@ mod tests {
 
     #[test]
     fn one_key_switches_the_learner() {
+        // A partially observed cart-pole defaults to a window of 4; its
+        // full observation, and a swimmer without velocities, to an MLP.
         let physics = TrainConfig::defaults("cartpole-stateless", Algo::GpoClip);
-        assert_eq!(physics.learner_kind(), Learner::Mlp);
+        assert_eq!(
+            (physics.learner_kind(), physics.history_len()),
+            (Learner::History, 4)
+        );
         assert!(physics.shared);
+        for task in ["cartpole", "swimmer-hard"] {
+            let c = TrainConfig::defaults(task, Algo::GpoClip);
+            assert_eq!(
+                (c.learner_kind(), c.history),
+                (Learner::Mlp, None),
+                "{task}"
+            );
+        }
+        // `learner = "mlp"` alone drops the default's window.
+        let c = TrainConfig::with_toml(&physics, "learner = \"mlp\"", "c.toml").unwrap();
+        assert_eq!(
+            (c.learner_kind(), c.history, c.history_len()),
+            (Learner::Mlp, None, 1)
+        );
         // `learner = "gru"` alone: the default sizes, separate networks.
         let c = TrainConfig::with_toml(&physics, "learner = \"gru\"", "c.toml").unwrap();
         assert_eq!(
@@ -441,6 +461,11 @@ mod tests {
         }
         // Printed defaults show the key with its value, and the window commented out.
         let text = physics.to_commented_toml().unwrap();
+        assert!(text.contains("\nlearner = \"history\"\n"), "{text}");
+        assert!(text.contains("\nhistory = 4\n"), "{text}");
+        let text = TrainConfig::defaults("swimmer-stateless", Algo::GpoClip)
+            .to_commented_toml()
+            .unwrap();
         assert!(text.contains("\nlearner = \"mlp\"\n"), "{text}");
         assert!(text.contains("# history = 4    (unset)"), "{text}");
     }

@@ -1,6 +1,6 @@
 //! Per-task default configurations: the paper's tables, scaled to this machine's budget.
 
-use super::{Learner, MemoryNet, TrainConfig};
+use super::{Learner, MemoryNet, TrainConfig, DEFAULT_HISTORY};
 use crate::algo::gpo::{Halt, InnerClip, MaskOn};
 use crate::algo::Algo;
 
@@ -71,8 +71,16 @@ impl TrainConfig {
     /// task where ours is not listed), scaled to 2 cores: 64 envs × 32 steps
     /// (2048 per iteration) in 4 minibatches instead of 2048 envs, 2×64
     /// networks instead of 2×128, and 3·10⁵–10⁶ steps instead of 3·10⁷.
+    ///
+    /// The learner follows [`history_by_default`]: a window of the last
+    /// [`DEFAULT_HISTORY`] observations where velocities are hidden, unless
+    /// measured not to pay.
     fn physics(mut self) -> Self {
-        let (base, _) = crate::env::physics::Level::split(&self.task);
+        let task = self.task.clone();
+        let (base, level) = crate::env::physics::Level::split(&task);
+        if level != crate::env::physics::Level::Full && history_by_default(base) {
+            self.set_learner(Learner::History, Some(DEFAULT_HISTORY));
+        }
         // (γ, entropy, δ, α, reward scale, steps)
         let (gamma, ent, delta, alpha, scale, steps) = match base {
             "inverted-double-pendulum" => (0.997, 0.01, 0.1, 0.0, 0.1, 500_000),
@@ -150,4 +158,28 @@ impl TrainConfig {
             teacher: None,
         }
     }
+}
+
+/// Whether a partially observed variant of the physics task `base` (one
+/// without velocities) defaults to a history learner rather than an MLP on
+/// the current observation. Chosen from `docs/results/normalised/`
+/// (2026-12-18 to -23, 10⁶ steps, 5 seeds, teacher-normalised return of
+/// the sampled learner on `-stateless`, MLP → history):
+///
+/// - `cartpole`: `gpo-clip` 0.31 → 0.98, `ppo` 0.20 → 0.60, every
+///   algorithm higher; the learner must difference out the velocities.
+/// - `inverted-double-pendulum`: `gpo-clip` 0.03 → 0.87, `ppo` 0.02 → 0.67.
+/// - `hopper`: co-trained algorithms equal within their intervals
+///   (`gpo-clip` 0.22 / 0.20, `ppo-asym` 0.43 / 0.44), teacher-first ones
+///   far higher (`dagger` 0.09 → 0.77, `advisor` 0.22 → 0.61).
+/// - `walker2d`: `ppo` 0.24 → 0.55.
+/// - `reacher`: equal (about 1.0 both); a window costs nothing in return.
+/// - `swimmer`: **MLP**: history is lower with every co-trained algorithm
+///   (`gpo-clip` 0.59 → 0.39, `ppo` 1.01 → 0.70); its velocities matter
+///   less than the window's 4× larger first layer costs in learning speed.
+///
+/// On `-hard` (σ 0.3) cart-pole and the double pendulum fail with either
+/// learner (≤ 0.05), so the σ 0 measurements decide.
+pub fn history_by_default(base: &str) -> bool {
+    base != "swimmer"
 }

@@ -57,8 +57,12 @@ impl TrainConfig {
             .map_err(|e: toml::de::Error| err(e.to_string()))?;
         let mut merged = toml::Table::try_from(base).map_err(|e| err(e.to_string()))?;
         let given = |key: &str| overrides.contains_key(key);
-        let (learner_given, memory_given, shared_given) =
-            (given("learner"), given("memory"), given("shared"));
+        let (learner_given, memory_given, shared_given, history_given) = (
+            given("learner"),
+            given("memory"),
+            given("shared"),
+            given("history"),
+        );
         for (k, v) in overrides {
             merged.insert(k, v);
         }
@@ -66,21 +70,29 @@ impl TrainConfig {
             .try_into()
             .map_err(|e: toml::de::Error| err(e.to_string()))?;
         // One key switches the learner: `learner` alone brings (or drops)
-        // the sizes of a GRU as `set_learner` does, keeping what the
-        // document says of `shared` and `history`; `memory` alone, as
+        // the sizes of a GRU (or a default's window) as `set_learner` does,
+        // keeping what the document says of `shared` and `history` (so a
+        // contradiction it states is reported); `memory` alone, as
         // written before `learner` existed, still means a GRU learner. A GRU
         // learner cannot share the guider's network, so `shared` follows
         // unless given.
         if learner_given && !memory_given {
             let (shared, history) = (cfg.shared, cfg.history);
             cfg.set_learner(cfg.learner_kind(), None);
-            cfg.history = history;
+            if history_given {
+                cfg.history = history;
+            }
             if shared_given {
                 cfg.shared = shared;
             }
         }
         if memory_given && !learner_given {
             cfg.learner = Some(Learner::Gru);
+        }
+        // A default's window goes with a learner that has none, unless the
+        // document sets it (a contradiction it states is reported).
+        if !history_given && cfg.learner_kind() != Learner::History {
+            cfg.history = None;
         }
         if memory_given && cfg.learner_kind() == Learner::Gru && !shared_given {
             cfg.shared = false;
