@@ -172,7 +172,8 @@ impl TrainConfig {
 /// - `hopper`: co-trained algorithms equal within their intervals
 ///   (`gpo-clip` 0.22 / 0.20, `ppo-asym` 0.43 / 0.44), teacher-first ones
 ///   far higher (`dagger` 0.09 → 0.77, `advisor` 0.22 → 0.61).
-/// - `walker2d`: `ppo` 0.24 → 0.55.
+/// - `walker2d`: every algorithm higher (`gpo-clip` 0.48 → 0.68, `ppo`
+///   0.24 → 0.51, `dagger` 0.16 → 0.46; on `-hard` `gpo-clip` 0.29 → 0.59).
 /// - `reacher`: equal (about 1.0 both); a window costs nothing in return.
 /// - `swimmer`: **MLP**: history is lower with every co-trained algorithm
 ///   (`gpo-clip` 0.59 → 0.39, `ppo` 1.01 → 0.70); its velocities matter
